@@ -1,0 +1,187 @@
+"""The ``text2pos`` command: argument parsing only; every sub-command calls a stage's main."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from text2pos import config as config_module
+from text2pos.errors import InputError
+
+
+def _synth(args: argparse.Namespace) -> None:
+    from text2pos.synth import generate
+
+    conf = config_module.SYNTH_PRESETS[args.preset]
+    conf = config_module.replace(conf, seed=args.seed)
+    start = time.perf_counter()
+    out = generate.main(conf, Path(args.out), overwrite=args.overwrite)
+    print(f"wrote {args.preset} city to {out} in {time.perf_counter() - start:.1f} s")
+
+
+def _prepare_conf(args: argparse.Namespace) -> config_module.PrepareConfig:
+    overrides = {
+        "cell_size_m": args.cell_size,
+        "cell_stride_m": args.cell_stride,
+        "positions_per_location": args.positions_per_location,
+        "num_hints": args.num_hints,
+        "seed": args.seed,
+    }
+    if args.splits:
+        overrides["splits"] = json.loads(Path(args.splits).read_text())
+    if args.set:
+        for item in args.set:
+            key, _, value = item.partition("=")
+            overrides[key] = json.loads(value)
+    return config_module.from_dict(
+        config_module.PrepareConfig,
+        {k: v for k, v in overrides.items() if v is not None},
+    )
+
+
+def _prepare(args: argparse.Namespace) -> None:
+    from text2pos.dataset import prepare
+
+    prepare.main(
+        _prepare_conf(args),
+        Path(args.kitti360),
+        Path(args.out),
+        workers=args.workers,
+        scheduler=args.scheduler,
+        overwrite=args.overwrite,
+    )
+
+
+def _plot_map(args: argparse.Namespace) -> None:
+    from text2pos.dataset import plot
+
+    out = plot.plot_map(Path(args.data), args.scene, Path(args.out), num_queries=args.queries)
+    print(f"wrote {out}")
+
+
+def _export(args: argparse.Namespace) -> None:
+    from text2pos.kitti360 import kitti360pose
+
+    out = kitti360pose.export(Path(args.data), Path(args.out))
+    print(f"wrote KITTI360Pose pickles to {out}")
+
+
+def _import(args: argparse.Namespace) -> None:
+    from text2pos.kitti360 import kitti360pose
+
+    out = kitti360pose.import_(Path(args.input), Path(args.data))
+    print(f"wrote dataset to {out}")
+
+
+def _demo(args: argparse.Namespace) -> None:
+    from text2pos.dataset import prepare
+    from text2pos.synth import generate
+
+    out = Path(args.out)
+    city = generate.main(config_module.SYNTH_PRESETS["small"], out / "city")
+    data = prepare.main(config_module.PrepareConfig(), city, out / "data", workers=args.workers)
+    print(f"\ncity: {city}\ndataset: {data}")
+    print(f"next: text2pos plot-map {data} --out {out / 'map.png'}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+    parser = argparse.ArgumentParser(
+        prog="text2pos",
+        description="Text-to-point-cloud localization: synthetic KITTI-360 cities, "
+        "KITTI360Pose-style datasets, models and evaluation.",
+        formatter_class=fmt,
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser(
+        "synth", help="write a procedural city in the KITTI-360 layout", formatter_class=fmt
+    )
+    p.add_argument("--out", required=True, help="output folder (KITTI-360 layout)")
+    p.add_argument("--preset", choices=sorted(config_module.SYNTH_PRESETS), default="small")
+    p.add_argument("--seed", type=int, default=0, help="same seed, same bytes")
+    p.add_argument(
+        "--overwrite", action="store_true", help="replace a city made with another config"
+    )
+    p.set_defaults(func=_synth)
+
+    p = sub.add_parser("prepare", help="build the KITTI360Pose-style dataset", formatter_class=fmt)
+    p.add_argument("--kitti360", required=True, help="folder in the KITTI-360 layout")
+    p.add_argument("--out", required=True, help="dataset folder")
+    p.add_argument("--cell-size", type=float, help="cell size in metres (default 30)")
+    p.add_argument("--cell-stride", type=float, help="cell stride in metres (default 10)")
+    p.add_argument(
+        "--positions-per-location",
+        type=int,
+        help="query positions per trajectory location (default 4)",
+    )
+    p.add_argument("--num-hints", type=int, help="hints per description (default 6)")
+    p.add_argument("--seed", type=int, help="seed of the query positions (default 0)")
+    p.add_argument(
+        "--splits",
+        help="JSON file {train: [...], val: [...], test: [...]} (default: KITTI360/splits.json)",
+    )
+    p.add_argument(
+        "--set", action="append", metavar="KEY=JSON", help="any other PrepareConfig field"
+    )
+    p.add_argument("--workers", type=int, default=1, help="scenes prepared in parallel processes")
+    p.add_argument("--scheduler", help="Dask scheduler address tcp://HOST:PORT to send scenes to")
+    p.add_argument(
+        "--overwrite", action="store_true", help="rebuild a dataset made with another config"
+    )
+    p.set_defaults(func=_prepare)
+
+    p = sub.add_parser(
+        "plot-map", help="bird's-eye PNG of a prepared district", formatter_class=fmt
+    )
+    p.add_argument("data", help="dataset folder")
+    p.add_argument("--scene", help="scene name (default: the first validation scene)")
+    p.add_argument("--out", required=True, help="PNG path")
+    p.add_argument("--queries", type=int, default=8, help="query positions to draw")
+    p.set_defaults(func=_plot_map)
+
+    p = sub.add_parser(
+        "export-kitti360pose",
+        help="write cells/ and poses/ pickles for the published code",
+        formatter_class=fmt,
+    )
+    p.add_argument("data", help="dataset folder")
+    p.add_argument("out", help="output folder")
+    p.set_defaults(func=_export)
+
+    p = sub.add_parser(
+        "import-kitti360pose",
+        help="read KITTI360Pose cells/ and poses/ pickles (restricted unpickler)",
+        formatter_class=fmt,
+    )
+    p.add_argument("input", help="folder with cells/<scene>.pkl and poses/<scene>.pkl")
+    p.add_argument("data", help="dataset folder to write")
+    p.set_defaults(func=_import)
+
+    p = sub.add_parser(
+        "demo", help="the whole chain on the embedded small synthetic city", formatter_class=fmt
+    )
+    p.add_argument("--out", default="demo_out", help="output folder")
+    p.add_argument("--workers", type=int, default=2, help="parallel processes")
+    p.set_defaults(func=_demo)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except InputError as error:
+        print(f"text2pos {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,147 @@
+"""Typed configs with named presets.
+
+Every stage takes one dataclass config. ``from_dict`` rejects unknown keys so that a typo
+fails at once, and ``to_dict`` gives the resolved config that is saved next to every output.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+from text2pos.errors import InputError
+
+T = TypeVar("T")
+
+
+class ConfigError(InputError):
+    """A config with an unknown key, a wrong type or an invalid value."""
+
+
+def to_dict(conf: Any) -> dict[str, Any]:
+    return dataclasses.asdict(conf)
+
+
+def from_dict(cls: type[T], values: dict[str, Any]) -> T:
+    """Build ``cls`` from a (possibly partial) dict, rejecting unknown keys."""
+    if not isinstance(values, dict):
+        raise ConfigError(f"{cls.__name__}: expected a mapping, got {type(values).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - set(fields))
+    if unknown:
+        raise ConfigError(
+            f"{cls.__name__}: unknown key(s) {', '.join(unknown)}; known: {', '.join(fields)}"
+        )
+    hints = typing.get_type_hints(cls)
+    kwargs = {}
+    for name, value in values.items():
+        kind = hints[name]
+        if dataclasses.is_dataclass(kind):
+            value = from_dict(kind, value)
+        elif kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        elif kind in (int, float, str, bool) and not isinstance(value, kind):
+            raise ConfigError(f"{cls.__name__}.{name}: expected {kind.__name__}, got {value!r}")
+        elif typing.get_origin(kind) is tuple:
+            value = tuple(value)
+        kwargs[name] = value
+    return cls(**kwargs)
+
+
+def replace(conf: T, **overrides: Any) -> T:
+    """A copy of ``conf`` with overrides, checked like ``from_dict``."""
+    merged = to_dict(conf)
+    merged.update(overrides)
+    return from_dict(type(conf), merged)
+
+
+def save(conf: Any, path: Path) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(to_dict(conf), indent=2, sort_keys=True) + "\n")
+    tmp.replace(path)
+
+
+@dataclass(frozen=True)
+class SynthConfig:
+    """The procedural city. Lengths in metres."""
+
+    num_train: int = 1  # districts per split
+    num_val: int = 1
+    num_test: int = 1
+    train_length_m: float = 700.0  # driven trajectory length per district
+    val_length_m: float = 600.0
+    test_length_m: float = 600.0
+    block_min_m: float = 45.0  # street spacing of the jittered grid
+    block_max_m: float = 120.0
+    curvature_m: float = 14.0  # max sideways bulge of a curved street
+    curved_share: float = 0.4  # share of streets that are curved
+    scan_range_m: float = 40.0  # the scanner sees this far from the trajectory
+    density_near: float = 10.0  # points per m^2 on a surface next to the vehicle
+    density_falloff_m: float = 12.0  # density halves at this distance
+    # Look-alike places: streets draw their furniture and facades from a few shared styles.
+    num_styles: int = 4
+    window_frames: int = 250  # frames per static window; neighbours overlap
+    window_overlap_frames: int = 25
+    seed: int = 0
+
+
+SYNTH_PRESETS: dict[str, SynthConfig] = {
+    "small": SynthConfig(),
+    "full": SynthConfig(
+        num_train=5,
+        num_val=1,
+        num_test=3,
+        train_length_m=5200.0,
+        val_length_m=3000.0,
+        test_length_m=3400.0,
+    ),
+}
+
+
+@dataclass(frozen=True)
+class PrepareConfig:
+    """Building the KITTI360Pose-style dataset from a KITTI-360 layout."""
+
+    cell_size_m: float = 30.0
+    cell_stride_m: float = 10.0
+    cell_max_dist_m: float = 30.0  # cell centres within this of the trajectory
+    cell_min_objects: int = 6
+    cell_min_share: float = 1 / 3  # an instance is in a cell with this share of its points...
+    cell_min_points: int = 250  # ...or this many points inside
+    dbscan_eps_m: float = 0.75
+    dbscan_min_samples: int = 5
+    cluster_min_points: int = 250
+    location_spacing_m: float = 10.0  # trajectory locations for queries
+    positions_per_location: int = 4
+    position_max_shift_m: float = 15.0  # up to half a cell from the location
+    num_hints: int = 6
+    hint_radius_m: float = 15.0
+    on_top_radius_m: float = 1.5
+    # A hinted object matches a ground-truth-cell object holding this share of its points.
+    match_min_share: float = 0.5
+    strategies: tuple[str, ...] = ("closest", "directions", "classes")
+    seed: int = 0
+    splits: dict[str, list[str]] = field(default_factory=dict)  # empty: split file / KITTI360Pose
+
+    def __post_init__(self) -> None:
+        ratio = self.cell_size_m / self.cell_stride_m
+        if self.cell_size_m <= 0 or self.cell_stride_m <= 0:
+            raise ConfigError("cell_size_m and cell_stride_m must be positive")
+        if (
+            abs(self.cell_size_m * 1000 - round(self.cell_size_m * 1000)) > 1e-6
+            or abs(self.cell_stride_m * 1000 - round(self.cell_stride_m * 1000)) > 1e-6
+        ):
+            raise ConfigError("cell_size_m and cell_stride_m must be whole millimetres")
+        if ratio < 1:
+            raise ConfigError("cell_stride_m must not exceed cell_size_m (cells would leave gaps)")
+        unknown = set(self.strategies) - {"closest", "directions", "classes"}
+        if unknown or not self.strategies:
+            raise ConfigError(f"strategies: unknown {sorted(unknown)}")
+        if self.num_hints < 1:
+            raise ConfigError("num_hints must be at least 1")
+        if self.positions_per_location < 1:
+            raise ConfigError("positions_per_location must be at least 1")

@@ -1,0 +1,415 @@
+"""The procedural city: streets lined with the KITTI360Pose classes, scanned like a mobile
+mapping vehicle would (dense next to the street, sparser further away).
+
+Every street draws from a few shared *styles* (road and sidewalk widths, lamp spacing,
+facade palette, what stands on its lots), so many places look alike, as in a real city.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from text2pos.config import SynthConfig
+from text2pos.labels import LABEL_IDS
+from text2pos.synth.streets import Streets
+
+# Base colours (RGB 0-255); each object jitters its own, each point adds noise.
+FACADES = np.array(
+    [
+        [176, 170, 150],  # beige
+        [214, 214, 205],  # white
+        [140, 140, 130],  # gray
+        [105, 108, 98],  # dark
+        [150, 120, 100],  # brick-ish
+        [190, 186, 160],  # sand
+    ],
+    dtype=float,
+)
+COLORS = {
+    "road": (62, 63, 62),
+    "sidewalk": (128, 128, 122),
+    "parking": (98, 99, 96),
+    "terrain": (96, 102, 72),
+    "vegetation": (52, 66, 42),
+    "wall": (168, 165, 150),
+    "fence": (70, 72, 66),
+    "guard rail": (150, 152, 148),
+    "pole": (120, 122, 118),
+    "smallpole": (90, 92, 88),
+    "lamp": (80, 82, 80),
+    "traffic light": (35, 36, 34),
+    "traffic sign": (150, 150, 160),
+    "trash bin": (60, 80, 60),
+    "box": (140, 145, 135),
+    "vending machine": (180, 60, 50),
+    "stop": (110, 115, 120),
+    "garage": (200, 200, 190),
+}
+
+
+@dataclass(frozen=True)
+class Style:
+    road_half_width_m: float
+    sidewalk_width_m: float
+    lamp_spacing_m: float
+    lamps_both_sides: bool
+    tree_spacing_m: float  # 0: no avenue trees
+    palette: tuple[int, ...]  # facade colour indices
+    lot_weights: tuple[float, ...]  # building, garden, parking, open
+    guard_rail: bool
+    hedge: bool
+
+
+def make_styles(rng: np.random.Generator, count: int) -> list[Style]:
+    styles = []
+    for _ in range(count):
+        styles.append(
+            Style(
+                road_half_width_m=float(rng.choice([3.0, 3.5, 4.5, 5.5])),
+                sidewalk_width_m=float(rng.choice([2.0, 2.5, 3.5])),
+                lamp_spacing_m=float(rng.choice([22.0, 28.0, 35.0])),
+                lamps_both_sides=bool(rng.random() < 0.5),
+                tree_spacing_m=float(rng.choice([0.0, 9.0, 12.0])),
+                palette=tuple(int(i) for i in rng.choice(len(FACADES), 2, replace=False)),
+                lot_weights=tuple(rng.dirichlet([3.0, 1.5, 1.0, 0.7])),
+                guard_rail=bool(rng.random() < 0.25),
+                hedge=bool(rng.random() < 0.5),
+            )
+        )
+    return styles
+
+
+@dataclass
+class PointSet:
+    """Points being collected for one district, with label and instance per point."""
+
+    rng: np.random.Generator
+    xyz: list[np.ndarray] = field(default_factory=list)
+    rgb: list[np.ndarray] = field(default_factory=list)
+    semantic: list[np.ndarray] = field(default_factory=list)
+    instance: list[np.ndarray] = field(default_factory=list)
+    counters: dict[str, int] = field(default_factory=dict)
+
+    def add(self, points: np.ndarray, label: str, color, instance: bool) -> None:
+        if len(points) == 0:
+            return
+        semantic = LABEL_IDS[label]
+        if instance:
+            k = self.counters.get(label, 0) + 1
+            self.counters[label] = k
+            instance_id = semantic * 1000 + k
+        else:
+            instance_id = semantic * 1000
+        base = np.asarray(color, dtype=float) + self.rng.normal(0, 6, 3)
+        rgb = base + self.rng.normal(0, 7, (len(points), 3))
+        self.xyz.append(points.astype(np.float64))
+        self.rgb.append(np.clip(rgb, 0, 255).astype(np.uint8))
+        self.semantic.append(np.full(len(points), semantic, np.int32))
+        self.instance.append(np.full(len(points), instance_id, np.int32))
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return (
+            np.concatenate(self.xyz),
+            np.concatenate(self.rgb),
+            np.concatenate(self.semantic),
+            np.concatenate(self.instance),
+        )
+
+
+def _strip(rng, line, d0, d1, density, z=0.0, z_noise=0.02) -> np.ndarray:
+    """Points on a horizontal strip between offsets d0 and d1 (left is positive) of a line."""
+    seg = np.diff(line, axis=0)
+    seg_len = np.linalg.norm(seg, axis=1)
+    normal = np.stack([-seg[:, 1], seg[:, 0]], axis=1) / np.maximum(seg_len, 1e-9)[:, None]
+    n = rng.poisson(seg_len * abs(d1 - d0) * density)
+    idx = np.repeat(np.arange(len(seg)), n)
+    t = rng.random(len(idx))[:, None]
+    u = rng.uniform(min(d0, d1), max(d0, d1), len(idx))[:, None]
+    xy = line[idx] + seg[idx] * t + normal[idx] * u
+    zz = z + rng.normal(0, z_noise, len(idx))
+    return np.column_stack([xy, zz])
+
+
+def _wall(rng, a, b, z0, z1, density) -> np.ndarray:
+    """Points on a vertical rectangle over the segment a-b."""
+    length = float(np.linalg.norm(b - a))
+    n = rng.poisson(length * (z1 - z0) * density)
+    t = rng.random(n)[:, None]
+    xy = a + (b - a) * t
+    return np.column_stack([xy, rng.uniform(z0, z1, n)])
+
+
+def _box(rng, center, direction, size, z0, density, top: bool = True) -> np.ndarray:
+    """Points on the four sides (and the top) of an oriented box (size: along, across, up)."""
+    d = np.asarray(direction) / (np.linalg.norm(direction) + 1e-9)
+    n = np.array([-d[1], d[0]])
+    hl, hw = size[0] / 2, size[1] / 2
+    corners = [center + d * hl + n * hw, center - d * hl + n * hw]
+    corners += [center - d * hl - n * hw, center + d * hl - n * hw]
+    sides = [
+        _wall(rng, corners[i], corners[(i + 1) % 4], z0, z0 + size[2], density) for i in range(4)
+    ]
+    m = rng.poisson(size[0] * size[1] * density) if top else 0
+    roof = center + d * rng.uniform(-hl, hl, m)[:, None] + n * rng.uniform(-hw, hw, m)[:, None]
+    sides.append(np.column_stack([roof, np.full(m, z0 + size[2])]))
+    return np.concatenate(sides)
+
+
+def _cylinder(rng, center, radius, z0, z1, density) -> np.ndarray:
+    n = rng.poisson(2 * np.pi * radius * (z1 - z0) * density)
+    angle = rng.uniform(0, 2 * np.pi, n)
+    xy = center + radius * np.column_stack([np.cos(angle), np.sin(angle)])
+    return np.column_stack([xy, rng.uniform(z0, z1, n)])
+
+
+def _crown(rng, center, radius, z, density) -> np.ndarray:
+    """A noisy ellipsoid surface, as a tree crown appears in a scan."""
+    n = rng.poisson(4 * np.pi * radius**2 * density)
+    v = rng.normal(size=(n, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    v *= radius * rng.uniform(0.75, 1.0, (n, 1))
+    v[:, 2] *= 0.85
+    return v + np.array([center[0], center[1], z])
+
+
+def _along(line: np.ndarray, s: np.ndarray, offset: float) -> tuple[np.ndarray, np.ndarray]:
+    """Positions at arc lengths s and ``offset`` metres to the left; and the tangents."""
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(line, axis=0), axis=1))])
+    x, y = np.interp(s, arc, line[:, 0]), np.interp(s, arc, line[:, 1])
+    ds = 0.5
+    x2, y2 = np.interp(s + ds, arc, line[:, 0]), np.interp(s + ds, arc, line[:, 1])
+    x1, y1 = np.interp(s - ds, arc, line[:, 0]), np.interp(s - ds, arc, line[:, 1])
+    tangent = np.column_stack([x2 - x1, y2 - y1])
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True) + 1e-9
+    normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
+    return np.column_stack([x, y]) + offset * normal, tangent
+
+
+def _line_length(line: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(line, axis=0), axis=1).sum())
+
+
+def build_street(points: PointSet, rng, line: np.ndarray, style: Style, density: float) -> None:
+    """Road, sidewalks, lots and furniture along one street (both sides)."""
+    length = _line_length(line)
+    hw, sw = style.road_half_width_m, style.sidewalk_width_m
+    points.add(_strip(rng, line, -hw, hw, density), "road", COLORS["road"], False)
+    for side in (1.0, -1.0):
+        kerb = side * hw
+        outer = side * (hw + sw)
+        points.add(
+            _strip(rng, line, kerb, outer, density, z=0.15), "sidewalk", COLORS["sidewalk"], False
+        )
+        if style.guard_rail and side > 0:
+            rail = _offset_wall(rng, line, kerb * 0.98, 0.4, 0.8, density * 2)
+            points.add(rail, "guard rail", COLORS["guard rail"], False)
+        # Lamps at a fixed spacing: the same pattern on every street of a style.
+        if side > 0 or style.lamps_both_sides:
+            s = np.arange(style.lamp_spacing_m / 2, length - 2, style.lamp_spacing_m)
+            pos, tangent = _along(line, s, kerb + side * 0.5)
+            for p, t in zip(pos, tangent):
+                pole = _cylinder(rng, p, 0.12, 0.0, 6.5, density * 6)
+                head = _box(
+                    rng,
+                    p - side * 0.9 * np.array([-t[1], t[0]]),
+                    t,
+                    (0.5, 1.6, 0.25),
+                    6.3,
+                    density * 6,
+                )
+                points.add(np.concatenate([pole, head]), "lamp", COLORS["lamp"], True)
+        # Avenue trees in the sidewalk.
+        if style.tree_spacing_m > 0:
+            s = np.arange(style.tree_spacing_m / 2 + 3, length - 3, style.tree_spacing_m)
+            s = s + rng.uniform(-1.5, 1.5, len(s))
+            pos, _ = _along(line, s, kerb + side * sw * 0.6)
+            for p in pos:
+                radius = rng.uniform(2.0, 3.2)
+                trunk = _cylinder(rng, p, 0.2, 0.0, 2.5, density * 3)
+                crown = _crown(rng, p, radius, 2.5 + radius, density * 2)
+                points.add(
+                    np.concatenate([trunk, crown]), "vegetation", COLORS["vegetation"], False
+                )
+        # Sparse furniture: poles, small poles, trash bins, electric boxes, vending machines.
+        s_all = rng.uniform(3, max(length - 3, 3.1), rng.poisson(length / 18))
+        kinds = rng.choice(
+            ["pole", "smallpole", "trash bin", "box", "vending machine", "stop", "traffic sign"],
+            size=len(s_all),
+            p=[0.24, 0.22, 0.18, 0.16, 0.04, 0.06, 0.10],
+        )
+        pos, tangent = _along(line, s_all, kerb + side * rng.uniform(0.4, 1.0))
+        for kind, p, t in zip(kinds, pos, tangent):
+            points.add(_furniture(rng, kind, p, t, density), kind, COLORS[kind], True)
+        _lots(points, rng, line, length, side, hw + sw, style, density)
+
+
+def _furniture(rng, kind: str, p: np.ndarray, t: np.ndarray, density: float) -> np.ndarray:
+    if kind == "pole":
+        return _cylinder(rng, p, 0.1, 0.0, rng.uniform(3.0, 5.0), density * 8)
+    if kind == "smallpole":
+        return _cylinder(rng, p, 0.07, 0.0, rng.uniform(0.8, 1.2), density * 14)
+    if kind == "trash bin":
+        return _cylinder(rng, p, 0.3, 0.0, 1.0, density * 6)
+    if kind == "box":
+        return _box(rng, p, t, (0.7, 0.4, 1.3), 0.0, density * 5)
+    if kind == "vending machine":
+        return _box(rng, p, t, (1.0, 0.8, 1.9), 0.0, density * 5)
+    if kind == "stop":
+        return _box(rng, p, t, (3.5, 1.5, 2.5), 0.0, density * 2)
+    # traffic sign: a post and a plate
+    post = _cylinder(rng, p, 0.05, 0.0, 2.4, density * 10)
+    plate = _box(rng, p, t, (0.05, 0.7, 0.7), 2.2, density * 10)
+    return np.concatenate([post, plate])
+
+
+def _lots(points: PointSet, rng, line, length, side, front, style: Style, density) -> None:
+    """Lots of 12-40 m along one side of a street: a building, a garden, a parking or open
+    terrain, with walls, fences or hedges at the front."""
+    corner = front + 2.0  # keep junction corners free for the crossing street's lots
+    s0 = corner
+    while s0 < length - corner - 6:
+        lot = min(rng.uniform(12, 40), length - corner - s0)
+        kind = rng.choice(4, p=np.asarray(style.lot_weights))
+        mid = np.array([s0 + lot / 2])
+        sub = _sub_line(line, s0, s0 + lot)
+        if kind == 0:  # building, set back 0-4 m, with a small front yard
+            setback = rng.uniform(0.0, 4.0)
+            depth = rng.uniform(10, 18)
+            height = rng.uniform(7, 24)
+            c, t = _along(line, mid, side * (front + setback + depth / 2))
+            color = FACADES[rng.choice(style.palette)]
+            facade = _box(
+                rng, c[0], t[0], (lot - 1.0, depth, height), 0.0, density * 0.8, top=False
+            )
+            points.add(facade, "building", color, True)
+            if setback > 1.5:
+                points.add(
+                    _strip(rng, sub, side * front, side * (front + setback), density),
+                    "terrain",
+                    COLORS["terrain"],
+                    False,
+                )
+        elif kind == 1:  # garden: terrain, a tree or two, hedge or fence at the front
+            depth = rng.uniform(8, 20)
+            points.add(
+                _strip(rng, sub, side * front, side * (front + depth), density),
+                "terrain",
+                COLORS["terrain"],
+                False,
+            )
+            for _ in range(rng.integers(0, 3)):
+                c, _ = _along(
+                    line,
+                    np.array([s0 + rng.uniform(3, max(lot - 3, 3.1))]),
+                    side * (front + rng.uniform(3, depth)),
+                )
+                radius = rng.uniform(1.8, 3.5)
+                tree = np.concatenate(
+                    [
+                        _cylinder(rng, c[0], 0.25, 0, 2.5, density * 3),
+                        _crown(rng, c[0], radius, 2.5 + radius, density * 2),
+                    ]
+                )
+                points.add(tree, "vegetation", COLORS["vegetation"], False)
+            _boundary(points, rng, sub, side * (front + 0.3), style, density)
+        elif kind == 2:  # parking, sometimes with a garage at the back
+            depth = rng.uniform(8, 16)
+            points.add(
+                _strip(rng, sub, side * front, side * (front + depth), density),
+                "parking",
+                COLORS["parking"],
+                False,
+            )
+            if rng.random() < 0.5 and lot > 8:
+                c, t = _along(line, mid, side * (front + depth + 3.0))
+                garage = _box(rng, c[0], t[0], (min(lot - 2, 9.0), 6.0, 2.8), 0.0, density * 1.5)
+                points.add(garage, "garage", COLORS["garage"], True)
+        else:  # open terrain with a wall at the front
+            depth = rng.uniform(6, 14)
+            points.add(
+                _strip(rng, sub, side * front, side * (front + depth), density),
+                "terrain",
+                COLORS["terrain"],
+                False,
+            )
+            pts = _offset_wall(
+                rng, sub, side * (front + 0.2), 0.0, rng.uniform(1.0, 2.2), density * 2
+            )
+            points.add(pts, "wall", COLORS["wall"], False)
+        s0 += lot
+
+
+def _boundary(points: PointSet, rng, sub, offset, style: Style, density) -> None:
+    if style.hedge:
+        hedge = np.concatenate(
+            [
+                _offset_wall(rng, sub, offset, 0.0, 1.3, density * 1.5),
+                _strip(
+                    rng,
+                    sub,
+                    offset,
+                    offset + np.sign(offset) * 0.8,
+                    density * 1.5,
+                    z=1.3,
+                    z_noise=0.08,
+                ),
+            ]
+        )
+        points.add(hedge, "vegetation", COLORS["vegetation"], False)
+    else:
+        pts = _offset_wall(rng, sub, offset, 0.0, 1.2, density * 1.2)
+        points.add(pts, "fence", COLORS["fence"], False)
+
+
+def _offset_wall(rng, line, offset, z0, z1, density) -> np.ndarray:
+    pos, _ = _along(line, np.arange(0.0, _line_length(line) + 1e-6, 1.0), offset)
+    if len(pos) < 2:
+        return np.zeros((0, 3))
+    return np.concatenate([_wall(rng, p, q, z0, z1, density) for p, q in zip(pos[:-1], pos[1:])])
+
+
+def _sub_line(line: np.ndarray, s0: float, s1: float) -> np.ndarray:
+    s = np.linspace(s0, s1, max(int(s1 - s0) + 1, 2))
+    return _along(line, s, 0.0)[0]
+
+
+def build_junctions(points: PointSet, rng, streets: Streets, nodes: np.ndarray, density) -> None:
+    """Traffic lights at busy junctions (degree >= 3) and signs at the others."""
+    degree = np.bincount(streets.edges.ravel(), minlength=len(streets.nodes))
+    for node in nodes:
+        center = streets.nodes[node]
+        if degree[node] >= 3 and rng.random() < 0.6:
+            for k in range(rng.integers(2, 5)):
+                angle = k * np.pi / 2 + np.pi / 4 + rng.normal(0, 0.1)
+                p = center + 7.5 * np.array([np.cos(angle), np.sin(angle)])
+                post = _cylinder(rng, p, 0.1, 0.0, 3.5, density * 8)
+                head = _box(
+                    rng,
+                    p,
+                    np.array([np.cos(angle), np.sin(angle)]),
+                    (0.3, 0.35, 1.0),
+                    3.3,
+                    density * 8,
+                )
+                points.add(
+                    np.concatenate([post, head]), "traffic light", COLORS["traffic light"], True
+                )
+        else:
+            angle = rng.uniform(0, 2 * np.pi)
+            p = center + 7.0 * np.array([np.cos(angle), np.sin(angle)])
+            sign = _furniture(
+                rng, "traffic sign", p, np.array([np.cos(angle), np.sin(angle)]), density
+            )
+            points.add(sign, "traffic sign", COLORS["traffic sign"], True)
+
+
+def scan(
+    xyz: np.ndarray, route: np.ndarray, rng: np.random.Generator, conf: SynthConfig
+) -> np.ndarray:
+    """Which points a mobile scanner keeps: the closer to the route, the more likely."""
+    dist, _ = cKDTree(route).query(xyz[:, :2], distance_upper_bound=conf.scan_range_m)
+    keep_prob = 1.0 / (1.0 + (dist / conf.density_falloff_m) ** 2)
+    return rng.random(len(xyz)) < keep_prob  # inf distance gives probability 0
