@@ -80,7 +80,7 @@ def prepare_scene(root: str, scene: str, conf_dict: dict, out: str, progress: bo
     schema.save_scene(
         Path(out), scene, objects, origin, conf.cell_stride_m, cells, cell_ids, z_range, queries
     )
-    stats = scene_stats(objects, cells, queries, drive)
+    stats = scene_stats(objects, cells, queries, drive.xyz[:, :2], trajectory)
     schema.write_json(schema.scene_dir(Path(out), scene) / "scene.json", stats)
     return stats
 

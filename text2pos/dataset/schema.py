@@ -17,7 +17,7 @@ owns points ``offsets[o]:offsets[o+1]``; a stuff object's points are sorted by t
 ``is_stuff`` (O,) bool, ``origin`` (2,) and ``tile_m`` (the tile grid of the stuff order).
 
 cells.npz: ``cell_id`` (C,) str, ``box`` (C, 4) float64 ``x0, y0, x1, y1`` (a point is inside
-when ``x0 <= x < x1`` and ``y0 <= y < y1``), ``z_range`` (2,) the scene's height range,
+when ``x0 <= x < x1`` and ``y0 <= y < y1``), ``z_range`` (C, 2) each cell's height range,
 ``object_offsets`` (C+1,): cell c holds ``object_source[a:b]`` (object indices) with
 ``object_cluster[a:b]`` (0: an instance, cropped to the cell; k: stuff cluster k). Stuff
 clusters are uint8 ``labels`` over the object's points inside the cell, in stored order:
@@ -98,9 +98,9 @@ def save_scene(
     )
     save_npz(
         d / "cells.npz",
-        cell_id=np.asarray(cell_ids, dtype="<U10"),
+        cell_id=np.asarray(cell_ids, dtype=str).reshape(-1),
         box=cells.boxes,
-        z_range=np.asarray(z_range, np.float64),
+        z_range=np.broadcast_to(np.asarray(z_range, np.float64), (len(cells), 2)).copy(),
         object_offsets=cells.object_offsets,
         object_source=cells.object_source,
         object_cluster=cells.object_cluster,
@@ -156,7 +156,7 @@ class Scene:
         cells = self.cells
         box = cells["box"][c]
         size = box[2] - box[0]
-        z0 = cells["z_range"][0]
+        z0, z1 = cells["z_range"][c]
         a, b = cells["object_offsets"][c], cells["object_offsets"][c + 1]
         objects = []
         for o, k in zip(cells["object_source"][a:b], cells["object_cluster"][a:b]):
@@ -179,7 +179,7 @@ class Scene:
                     "rgb": rgb[mask],
                 }
             )
-        bbox_w = np.array([box[0], box[1], z0, box[2], box[3], cells["z_range"][1]])
+        bbox_w = np.array([box[0], box[1], z0, box[2], box[3], z1])
         return {
             "cell_id": str(cells["cell_id"][c]),
             "box": box,

@@ -10,10 +10,19 @@ import numpy as np
 from text2pos.labels import CLASS_NAMES
 
 
-def scene_stats(objects, cells, queries, drive) -> dict[str, Any]:
-    """Per-scene figures, saved in ``scene.json`` and summed per split by ``summarize``."""
-    xy = drive.xyz[:, :2]
-    extent = xy.max(0) - xy.min(0) if len(xy) else np.zeros(2)
+def scene_stats(
+    objects, cells, queries, map_xy: np.ndarray, trajectory_xy: np.ndarray | None
+) -> dict[str, Any]:
+    """Per-scene figures, saved in ``scene.json`` and summed per split by ``summarize``.
+
+    ``map_xy``: the map's points (the area is their bounding box, as in the paper's table);
+    ``trajectory_xy``: the drive's positions, when known.
+    """
+    extent = map_xy.max(0) - map_xy.min(0) if len(map_xy) else np.zeros(2)
+    if trajectory_xy is not None and len(trajectory_xy) > 1:
+        trajectory_km = float(np.linalg.norm(np.diff(trajectory_xy, axis=0), axis=1).sum() / 1e3)
+    else:
+        trajectory_km = 0.0
     # Union of the cell squares, on the stride grid (each cell covers whole stride tiles).
     tiles = set()
     if len(cells):
@@ -32,16 +41,14 @@ def scene_stats(objects, cells, queries, drive) -> dict[str, Any]:
     sentences = sorted({t for row in queries.texts() for t in row})
     matched = queries.hint_cell_object >= 0
     return {
-        "num_points": int(len(drive.xyz)),
+        "num_points": int(len(map_xy)),
         "num_objects": int(len(objects)),
         "num_cells": int(len(cells)),
         "num_positions": int(len(queries.pose_xy)),
         "num_descriptions": int(len(queries.desc_pose)),
         "area_km2": float(extent[0] * extent[1] / 1e6),
         "cell_area_km2": float(cell_area / 1e6),
-        "trajectory_km": float(
-            np.linalg.norm(np.diff(drive.trajectory[:, :2], axis=0), axis=1).sum() / 1e3
-        ),
+        "trajectory_km": trajectory_km,
         "objects_per_cell": np.diff(cells.object_offsets).tolist(),
         "hint_sentences": sentences,
         "hinted_classes": dict(Counter(CLASS_NAMES[c] for c in queries.hint_class.ravel())),

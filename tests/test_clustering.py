@@ -1,0 +1,81 @@
+import numpy as np
+import pytest
+
+from text2pos.dataset.clustering import (
+    StuffGraph,
+    _ranges,
+    dbscan_reference,
+    keep_clusters,
+    tile_order,
+)
+
+ORIGIN = np.array([-100.0, -100.0])
+
+
+def blobs(rng, n_blobs=12, size=60, spread=0.35, extent=40.0):
+    centres = rng.uniform(-extent / 2, extent / 2, (n_blobs, 3)) * [1, 1, 0.1]
+    pts = np.concatenate([c + rng.normal(0, spread, (size, 3)) for c in centres])
+    noise = rng.uniform(-extent / 2, extent / 2, (size, 3))
+    return np.concatenate([pts, noise])
+
+
+def graph_of(xyz, tile_m=10.0, eps=0.75):
+    xyz = xyz[tile_order(xyz, tile_m, ORIGIN)]
+    return StuffGraph.build(xyz, eps, tile_m, ORIGIN), xyz
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_dbscan_in_box_equals_sklearn(seed):
+    rng = np.random.default_rng(seed)
+    graph, xyz = graph_of(blobs(rng))
+    for _ in range(15):
+        x0, y0 = rng.uniform(-25, 5, 2)
+        size = rng.choice([5.0, 13.0, 30.0])
+        box = np.array([x0, y0, x0 + size, y0 + size])
+        for min_samples in (3, 5, 8):
+            idx, labels = graph.dbscan_in_box(box, min_samples)
+            inside = np.flatnonzero(
+                (xyz[:, 0] >= box[0])
+                & (xyz[:, 0] < box[2])
+                & (xyz[:, 1] >= box[1])
+                & (xyz[:, 1] < box[3])
+            )
+            np.testing.assert_array_equal(idx, inside)
+            np.testing.assert_array_equal(labels, dbscan_reference(xyz[inside], 0.75, min_samples))
+
+
+def test_border_point_between_two_clusters_joins_the_first():
+    # Two dense groups and one point within eps of a core point of each, but itself not core.
+    left = np.column_stack([np.linspace(0, 0.4, 6), np.zeros(6), np.zeros(6)])
+    right = left + [2.0, 0, 0]
+    bridge = np.array([[1.2, 0.0, 0.0]])
+    xyz = np.concatenate([left, right, bridge])
+    graph, sorted_xyz = graph_of(xyz, eps=0.85)
+    idx, labels = graph.dbscan_in_box(np.array([-1.0, -1.0, 5.0, 5.0]), 5)
+    ref = dbscan_reference(sorted_xyz[idx], 0.85, 5)
+    np.testing.assert_array_equal(labels, ref)
+    assert len(set(ref[ref >= 0])) == 2
+
+
+def test_empty_box():
+    graph, _ = graph_of(blobs(np.random.default_rng(0)))
+    idx, labels = graph.dbscan_in_box(np.array([500.0, 500.0, 530.0, 530.0]), 5)
+    assert len(idx) == 0 and len(labels) == 0
+
+
+def test_unsorted_points_are_refused():
+    xyz = np.array([[50.0, 0, 0], [0.0, 0, 0]])
+    with pytest.raises(ValueError, match="sorted by tile"):
+        StuffGraph.build(xyz, 0.75, 10.0, ORIGIN)
+
+
+def test_keep_clusters():
+    labels = np.array([0, 0, 0, 1, -1, 2, 2, 2, 2, 1])
+    np.testing.assert_array_equal(keep_clusters(labels, 3), [1, 1, 1, 0, 0, 2, 2, 2, 2, 0])
+    assert keep_clusters(labels, 3).dtype == np.uint8
+
+
+def test_ranges_matches_naive():
+    lo, hi = np.array([3, 10, 10, 20]), np.array([6, 10, 12, 21])
+    naive = np.concatenate([np.arange(a, b) for a, b in zip(lo, hi)])
+    np.testing.assert_array_equal(_ranges(lo, hi), naive)
