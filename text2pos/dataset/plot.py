@@ -100,7 +100,8 @@ def plot_map(
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title(
-        f"{scene}: {meta['num_cells']} cells, {meta['num_positions']} positions, {meta['num_descriptions']} descriptions"
+        f"{scene}: {meta['num_cells']} cells, {meta['num_positions']} positions, "
+        f"{meta['num_descriptions']} descriptions"
     )
     out = Path(out)
     if out.suffix.lower() != ".png":
