@@ -23,7 +23,8 @@ class ConfigError(InputError):
 
 
 def to_dict(conf: Any) -> dict[str, Any]:
-    return dataclasses.asdict(conf)
+    """The config as plain JSON values (tuples become lists), as it is saved."""
+    return json.loads(json.dumps(dataclasses.asdict(conf)))
 
 
 def from_dict(cls: type[T], values: dict[str, Any]) -> T:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import pickle
 import sys
 import types
@@ -196,6 +197,8 @@ def export(data: Path, out: Path) -> Path:
             )
         _dump(cells, out / "cells" / f"{scene_name}.pkl")
         _dump(poses, out / "poses" / f"{scene_name}.pkl")
+    # Not part of the published format, but lets an import restore the split.
+    schema.write_json(out / "splits.json", splits)
     return out
 
 
@@ -323,7 +326,8 @@ def _scene_from_pickles(cells_in: list, poses_in: list, path: Path):
 def import_(src: Path, data: Path) -> Path:
     """Read ``src/cells/*.pkl`` and ``src/poses/*.pkl`` into a dataset at ``data``.
 
-    Every scene found goes to the split KITTI360Pose gives it, else to ``test``.
+    Scenes go to the split of ``src/splits.json`` (written by ``export``) if there is one,
+    else to the split KITTI360Pose gives them, else to ``test``.
     """
     from text2pos.dataset.prepare import KITTI360POSE_SPLITS
 
@@ -332,6 +336,9 @@ def import_(src: Path, data: Path) -> Path:
     if not cell_files:
         raise InputError(f"{src}: no cells/<scene>.pkl files")
     per_scene, splits = {}, {"train": [], "val": [], "test": []}
+    known = KITTI360POSE_SPLITS
+    if (src / "splits.json").is_file():
+        known = json.loads((src / "splits.json").read_text())
     for cell_file in tqdm(cell_files, desc="import", unit="scene"):
         scene_name = cell_file.stem
         pose_file = src / "poses" / cell_file.name
@@ -350,7 +357,7 @@ def import_(src: Path, data: Path) -> Path:
         stats = scene_stats(objects, cells, queries, objects.xyz[:, :2], None)
         schema.write_json(schema.scene_dir(data, scene_name) / "scene.json", stats)
         per_scene[scene_name] = stats
-        split = next((k for k, v in KITTI360POSE_SPLITS.items() if scene_name in v), "test")
+        split = next((k for k, v in known.items() if scene_name in v), "test")
         splits[split].append(scene_name)
     schema.write_json(data / "splits.json", splits)
     schema.write_json(

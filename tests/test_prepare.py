@@ -1,0 +1,122 @@
+import json
+
+import numpy as np
+import pytest
+
+from tests.conftest import TINY_PREPARE
+from tests.test_synth import digest
+from text2pos import config
+from text2pos.dataset import prepare, schema
+from text2pos.dataset.cells import in_box
+from text2pos.errors import InputError
+
+
+def test_stats_and_table(tiny_data):
+    stats = json.loads((tiny_data / "stats.json").read_text())
+    for split in ("train", "val", "test", "all"):
+        s = stats[split]
+        assert s["cells"] > 0 and s["positions"] > 0
+        assert s["positions"] <= s["descriptions"] <= 3 * s["positions"]
+        assert 0 < s["distinct_hint_sentences"] <= 6 * s["descriptions"]
+        assert s["objects_per_cell"]["min"] >= 6
+    assert stats["all"]["cells"] == sum(stats[k]["cells"] for k in ("train", "val", "test"))
+    saved = json.loads((tiny_data / "config.json").read_text())
+    assert saved["prepare"] == config.to_dict(TINY_PREPARE)
+    assert saved["schema_version"] == schema.SCHEMA_VERSION
+
+
+def test_cells_and_queries_are_consistent(tiny_data):
+    scene_name = schema.read_splits(tiny_data)["val"][0]
+    scene = schema.Scene(tiny_data, scene_name)
+    for c in range(0, scene.num_cells, 7):
+        cell = scene.cell(c)
+        assert len(cell["cell_id"]) == 10 and len(cell["objects"]) >= 6
+        for obj in cell["objects"]:
+            assert obj["xyz"].shape[1] == 3 and len(obj["xyz"]) > 0
+            assert (obj["xyz"][:, :2] >= 0).all() and (obj["xyz"][:, :2] < 1).all()
+            if obj["cluster"] > 0:
+                assert len(obj["xyz"]) >= 250
+    q = scene.queries
+    boxes = scene.cells["box"]
+    for p, c in enumerate(q["pose_cell"]):
+        assert in_box(q["pose_xy"][p][None], boxes[c])[0]
+        # the ground-truth cell is the nearest containing cell centre
+        centres = (boxes[:, :2] + boxes[:, 2:]) / 2
+        containing = [i for i in range(len(boxes)) if in_box(q["pose_xy"][p][None], boxes[i])[0]]
+        d = np.linalg.norm(centres[containing] - q["pose_xy"][p], axis=1)
+        assert np.isclose(np.linalg.norm(centres[c] - q["pose_xy"][p]), d.min())
+    size = 30.0
+    for d in range(0, scene.num_descriptions, 5):
+        query = scene.query(d)
+        assert len(query["hints"]) == TINY_PREPARE.num_hints
+        assert all(h.startswith("The pose is ") and h.endswith(".") for h in query["hints"])
+        pose = query["pose_xy"]
+        # hinted objects are within 15 m (2D) of the position
+        dist = np.linalg.norm(query["hint_closest"][:, :2] - pose, axis=1)
+        assert (dist <= 15.0 + 1e-3).all()
+        np.testing.assert_allclose(
+            query["hint_offset_closest"] * size, pose - query["hint_closest"][:, :2], atol=1e-3
+        )
+        cell = scene.cell(query["cell"])
+        for h, j in enumerate(query["hint_cell_object"]):
+            if j < 0:
+                continue
+            obj = cell["objects"][j]
+            centre = obj["xyz"][:, :2].mean(0) * size + cell["box"][:2]
+            np.testing.assert_allclose(
+                query["hint_best_offset_center"][h] * size, pose - centre, atol=1e-3
+            )
+            assert (
+                obj["class_name"] == query["hints"][h].rsplit(" ", 1)[-1].rstrip(".")
+                or obj["class_name"] in query["hints"][h]
+            )
+
+
+def test_descriptions_are_distinct_per_position(tiny_data):
+    scene = schema.Scene(tiny_data, schema.read_splits(tiny_data)["train"][0])
+    q = scene.queries
+    for p in range(len(q["pose_xy"])):
+        rows = np.flatnonzero(q["desc_pose"] == p)
+        keys = {tuple(sorted(zip(q["hint_source"][r], q["hint_cluster"][r]))) for r in rows}
+        assert len(keys) == len(rows)
+
+
+def test_rerun_skips_and_same_config_same_files(tiny_city, tiny_data, tmp_path):
+    stamp = {p: p.stat().st_mtime_ns for p in (tiny_data / "scenes").rglob("*.npz")}
+    prepare.main(TINY_PREPARE, tiny_city, tiny_data)
+    assert stamp == {p: p.stat().st_mtime_ns for p in (tiny_data / "scenes").rglob("*.npz")}
+    # the same output from 2 worker processes
+    again = prepare.main(TINY_PREPARE, tiny_city, tmp_path / "again", workers=2)
+    assert digest(again / "scenes") == digest(tiny_data / "scenes")
+
+
+def test_other_config_needs_overwrite(tiny_city, tiny_data):
+    with pytest.raises(InputError, match="another config"):
+        prepare.main(config.replace(TINY_PREPARE, seed=3), tiny_city, tiny_data)
+
+
+def test_dask_cluster_gives_same_output(tiny_city, tiny_data, tmp_path):
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        out = prepare.main(
+            TINY_PREPARE, tiny_city, tmp_path / "dask", scheduler=cluster.scheduler_address
+        )
+    assert digest(out / "scenes") == digest(tiny_data / "scenes")
+
+
+def test_unknown_split_drive(tiny_city, tmp_path):
+    conf = config.replace(TINY_PREPARE, splits={"train": ["nope"], "val": [], "test": []})
+    with pytest.raises(InputError, match="nope"):
+        prepare.main(conf, tiny_city, tmp_path / "x")
+
+
+def test_config_rejects_unknown_keys():
+    with pytest.raises(config.ConfigError, match="unknown key"):
+        config.from_dict(config.PrepareConfig, {"cell_sise_m": 30})
+    with pytest.raises(config.ConfigError, match="expected int"):
+        config.from_dict(config.PrepareConfig, {"num_hints": "six"})
+    with pytest.raises(config.ConfigError, match="stride"):
+        config.PrepareConfig(cell_stride_m=40.0)
