@@ -56,7 +56,7 @@ def test_export_has_the_published_fields(exported, tiny_data):
 def test_roundtrip(exported, tiny_data, tmp_path):
     back = kitti360pose.import_(exported, tmp_path / "imported")
     assert schema.read_splits(back) == schema.read_splits(tiny_data)
-    for split, scenes in schema.read_splits(tiny_data).items():
+    for scenes in schema.read_splits(tiny_data).values():
         for scene_name in scenes:
             a, b = schema.Scene(tiny_data, scene_name), schema.Scene(back, scene_name)
             assert a.num_cells == b.num_cells and a.num_descriptions == b.num_descriptions
