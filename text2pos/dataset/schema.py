@@ -72,21 +72,9 @@ def load_npz(path: Path) -> dict[str, np.ndarray]:
     return arrays
 
 
-def save_scene(
-    data: Path,
-    scene: str,
-    objects: Objects,
-    origin,
-    tile_m,
-    cells: Cells,
-    cell_ids,
-    z_range,
-    queries: Queries,
-) -> None:
-    d = scene_dir(data, scene)
-    d.mkdir(parents=True, exist_ok=True)
+def save_objects(folder: Path, objects: Objects, origin, tile_m: float) -> None:
     save_npz(
-        d / "objects.npz",
+        folder / "objects.npz",
         xyz=objects.xyz.astype(np.float32),
         rgb=objects.rgb,
         offsets=objects.offsets,
@@ -96,8 +84,12 @@ def save_scene(
         origin=np.asarray(origin, np.float64),
         tile_m=np.float64(tile_m),
     )
+
+
+def save_cells(folder: Path, cells: Cells, cell_ids, z_range) -> None:
+    """``z_range``: (2,) for all cells or (C, 2) per cell."""
     save_npz(
-        d / "cells.npz",
+        folder / "cells.npz",
         cell_id=np.asarray(cell_ids, dtype=str).reshape(-1),
         box=cells.boxes,
         z_range=np.broadcast_to(np.asarray(z_range, np.float64), (len(cells), 2)).copy(),
@@ -109,8 +101,29 @@ def save_scene(
         block_offsets=cells.block_offsets,
         labels=cells.labels,
     )
-    texts = np.asarray(queries.texts(), dtype="<U64").reshape(len(queries.desc_pose), -1)
-    save_npz(d / "queries.npz", hint_text=texts, **vars(queries))
+
+
+def save_queries(folder: Path, queries: Queries) -> None:
+    texts = np.asarray(queries.texts(), dtype=str).reshape(len(queries.desc_pose), -1)
+    save_npz(folder / "queries.npz", hint_text=texts, **vars(queries))
+
+
+def save_scene(
+    data: Path,
+    scene: str,
+    objects: Objects,
+    origin,
+    tile_m: float,
+    cells: Cells,
+    cell_ids,
+    z_range,
+    queries: Queries,
+) -> None:
+    folder = scene_dir(data, scene)
+    folder.mkdir(parents=True, exist_ok=True)
+    save_objects(folder, objects, origin, tile_m)
+    save_cells(folder, cells, cell_ids, z_range)
+    save_queries(folder, queries)
 
 
 class Scene:
