@@ -80,9 +80,9 @@ class SynthConfig:
     block_max_m: float = 120.0
     curvature_m: float = 14.0  # max sideways bulge of a curved street
     curved_share: float = 0.4  # share of streets that are curved
-    scan_range_m: float = 40.0  # the scanner sees this far from the trajectory
+    scan_range_m: float = 50.0  # the scanner sees this far from the trajectory
     density_near: float = 10.0  # points per m^2 on a surface next to the vehicle
-    density_falloff_m: float = 12.0  # density halves at this distance
+    density_falloff_m: float = 15.0  # density halves at this distance
     # Look-alike places: streets draw their furniture and facades from a few shared styles.
     num_styles: int = 4
     window_frames: int = 250  # frames per static window; neighbours overlap

@@ -28,25 +28,27 @@ FACADES = np.array(
     ],
     dtype=float,
 )
-COLORS = {
-    "road": (62, 63, 62),
-    "sidewalk": (128, 128, 122),
-    "parking": (98, 99, 96),
-    "terrain": (96, 102, 72),
-    "vegetation": (52, 66, 42),
-    "wall": (168, 165, 150),
-    "fence": (70, 72, 66),
-    "guard rail": (150, 152, 148),
-    "pole": (120, 122, 118),
-    "smallpole": (90, 92, 88),
-    "lamp": (80, 82, 80),
-    "traffic light": (35, 36, 34),
-    "traffic sign": (150, 150, 160),
-    "trash bin": (60, 80, 60),
-    "box": (140, 145, 135),
-    "vending machine": (180, 60, 50),
-    "stop": (110, 115, 120),
-    "garage": (200, 200, 190),
+# Each piece of an object class draws one of its class's base colours: streets differ in
+# asphalt, sidewalks in paving, trees in foliage.
+PALETTES = {
+    "road": [(62, 63, 62), (82, 84, 80), (45, 47, 44), (104, 104, 100)],
+    "sidewalk": [(128, 128, 122), (170, 168, 155), (108, 111, 102), (205, 205, 198)],
+    "parking": [(98, 99, 96), (130, 131, 126), (72, 75, 70)],
+    "terrain": [(96, 102, 72), (70, 82, 55), (122, 118, 92), (60, 68, 50)],
+    "vegetation": [(52, 66, 42), (38, 48, 34), (72, 88, 58), (88, 94, 78), (28, 32, 26)],
+    "wall": [(168, 165, 150), (205, 204, 192), (120, 121, 111), (92, 94, 86)],
+    "fence": [(70, 72, 66), (40, 41, 38), (132, 133, 126)],
+    "guard rail": [(150, 152, 148), (118, 120, 114)],
+    "pole": [(120, 122, 118), (70, 72, 70), (160, 160, 150)],
+    "smallpole": [(90, 92, 88), (40, 40, 38), (140, 140, 130)],
+    "lamp": [(80, 82, 80), (130, 132, 126), (45, 46, 44)],
+    "traffic light": [(35, 36, 34), (60, 62, 58)],
+    "traffic sign": [(150, 150, 160), (110, 112, 108), (200, 200, 205)],
+    "trash bin": [(60, 80, 60), (40, 42, 40), (120, 124, 118)],
+    "box": [(140, 145, 135), (90, 95, 85), (190, 190, 180)],
+    "vending machine": [(180, 60, 50), (200, 200, 195), (50, 50, 55)],
+    "stop": [(110, 115, 120), (160, 162, 160)],
+    "garage": [(200, 200, 190), (140, 138, 130), (170, 165, 150)],
 }
 
 
@@ -94,6 +96,7 @@ class PointSet:
     counters: dict[str, int] = field(default_factory=dict)
 
     def add(self, points: np.ndarray, label: str, color, instance: bool) -> None:
+        """Add one object (or one piece of a stuff class); ``color`` None: from the palette."""
         if len(points) == 0:
             return
         semantic = LABEL_IDS[label]
@@ -103,6 +106,9 @@ class PointSet:
             instance_id = semantic * 1000 + k
         else:
             instance_id = semantic * 1000
+        if color is None:
+            palette = PALETTES[label]
+            color = palette[self.rng.integers(len(palette))]
         base = np.asarray(color, dtype=float) + self.rng.normal(0, 6, 3)
         rgb = base + self.rng.normal(0, 7, (len(points), 3))
         self.xyz.append(points.astype(np.float64))
@@ -196,16 +202,14 @@ def build_street(points: PointSet, rng, line: np.ndarray, style: Style, density:
     """Road, sidewalks, lots and furniture along one street (both sides)."""
     length = _line_length(line)
     hw, sw = style.road_half_width_m, style.sidewalk_width_m
-    points.add(_strip(rng, line, -hw, hw, density), "road", COLORS["road"], False)
+    points.add(_strip(rng, line, -hw, hw, density), "road", None, False)
     for side in (1.0, -1.0):
         kerb = side * hw
         outer = side * (hw + sw)
-        points.add(
-            _strip(rng, line, kerb, outer, density, z=0.15), "sidewalk", COLORS["sidewalk"], False
-        )
+        points.add(_strip(rng, line, kerb, outer, density, z=0.15), "sidewalk", None, False)
         if style.guard_rail and side > 0:
             rail = _offset_wall(rng, line, kerb * 0.98, 0.4, 0.8, density * 2)
-            points.add(rail, "guard rail", COLORS["guard rail"], False)
+            points.add(rail, "guard rail", None, False)
         # Lamps at a fixed spacing: the same pattern on every street of a style.
         if side > 0 or style.lamps_both_sides:
             s = np.arange(style.lamp_spacing_m / 2, length - 2, style.lamp_spacing_m)
@@ -220,7 +224,7 @@ def build_street(points: PointSet, rng, line: np.ndarray, style: Style, density:
                     6.3,
                     density * 6,
                 )
-                points.add(np.concatenate([pole, head]), "lamp", COLORS["lamp"], True)
+                points.add(np.concatenate([pole, head]), "lamp", None, True)
         # Avenue trees in the sidewalk.
         if style.tree_spacing_m > 0:
             s = np.arange(style.tree_spacing_m / 2 + 3, length - 3, style.tree_spacing_m)
@@ -230,9 +234,7 @@ def build_street(points: PointSet, rng, line: np.ndarray, style: Style, density:
                 radius = rng.uniform(2.0, 3.2)
                 trunk = _cylinder(rng, p, 0.2, 0.0, 2.5, density * 3)
                 crown = _crown(rng, p, radius, 2.5 + radius, density * 2)
-                points.add(
-                    np.concatenate([trunk, crown]), "vegetation", COLORS["vegetation"], False
-                )
+                points.add(np.concatenate([trunk, crown]), "vegetation", None, False)
         # Sparse furniture: poles, small poles, trash bins, electric boxes, vending machines.
         s_all = rng.uniform(3, max(length - 3, 3.1), rng.poisson(length / 18))
         kinds = rng.choice(
@@ -242,7 +244,7 @@ def build_street(points: PointSet, rng, line: np.ndarray, style: Style, density:
         )
         pos, tangent = _along(line, s_all, kerb + side * rng.uniform(0.4, 1.0))
         for kind, p, t in zip(kinds, pos, tangent):
-            points.add(_furniture(rng, kind, p, t, density), kind, COLORS[kind], True)
+            points.add(_furniture(rng, kind, p, t, density), kind, None, True)
         _lots(points, rng, line, length, side, hw + sw, style, density)
 
 
@@ -289,7 +291,7 @@ def _lots(points: PointSet, rng, line, length, side, front, style: Style, densit
                 points.add(
                     _strip(rng, sub, side * front, side * (front + setback), density),
                     "terrain",
-                    COLORS["terrain"],
+                    None,
                     False,
                 )
         elif kind == 1:  # garden: terrain, a tree or two, hedge or fence at the front
@@ -297,7 +299,7 @@ def _lots(points: PointSet, rng, line, length, side, front, style: Style, densit
             points.add(
                 _strip(rng, sub, side * front, side * (front + depth), density),
                 "terrain",
-                COLORS["terrain"],
+                None,
                 False,
             )
             for _ in range(rng.integers(0, 3)):
@@ -313,32 +315,57 @@ def _lots(points: PointSet, rng, line, length, side, front, style: Style, densit
                         _crown(rng, c[0], radius, 2.5 + radius, density * 2),
                     ]
                 )
-                points.add(tree, "vegetation", COLORS["vegetation"], False)
+                points.add(tree, "vegetation", None, False)
             _boundary(points, rng, sub, side * (front + 0.3), style, density)
         elif kind == 2:  # parking, sometimes with a garage at the back
             depth = rng.uniform(8, 16)
             points.add(
                 _strip(rng, sub, side * front, side * (front + depth), density),
                 "parking",
-                COLORS["parking"],
+                None,
                 False,
             )
             if rng.random() < 0.5 and lot > 8:
                 c, t = _along(line, mid, side * (front + depth + 3.0))
                 garage = _box(rng, c[0], t[0], (min(lot - 2, 9.0), 6.0, 2.8), 0.0, density * 1.5)
-                points.add(garage, "garage", COLORS["garage"], True)
+                points.add(garage, "garage", None, True)
         else:  # open terrain with a wall at the front
             depth = rng.uniform(6, 14)
             points.add(
                 _strip(rng, sub, side * front, side * (front + depth), density),
                 "terrain",
-                COLORS["terrain"],
+                None,
                 False,
             )
             pts = _offset_wall(
                 rng, sub, side * (front + 0.2), 0.0, rng.uniform(1.0, 2.2), density * 2
             )
-            points.add(pts, "wall", COLORS["wall"], False)
+            points.add(pts, "wall", None, False)
+        if kind != 0 and rng.random() < 0.6:  # a building of the next row, seen across the lot
+            back = front + rng.uniform(14, 22)
+            depth = rng.uniform(8, 14)
+            c, t = _along(line, mid, side * (back + depth / 2))
+            color = FACADES[rng.choice(style.palette)]
+            facade = _box(
+                rng,
+                c[0],
+                t[0],
+                (lot - 2.0, depth, rng.uniform(6, 18)),
+                0.0,
+                density * 0.8,
+                top=False,
+            )
+            points.add(facade, "building", color, True)
+        elif kind == 0 and rng.random() < 0.3:  # a tall tree behind the building
+            c, _ = _along(line, mid + rng.uniform(-lot / 3, lot / 3), side * (front + 24.0))
+            radius = rng.uniform(3.0, 4.5)
+            tree = np.concatenate(
+                [
+                    _cylinder(rng, c[0], 0.3, 0, 4.0, density * 3),
+                    _crown(rng, c[0], radius, 4.0 + radius, density * 2),
+                ]
+            )
+            points.add(tree, "vegetation", None, False)
         s0 += lot
 
 
@@ -358,10 +385,10 @@ def _boundary(points: PointSet, rng, sub, offset, style: Style, density) -> None
                 ),
             ]
         )
-        points.add(hedge, "vegetation", COLORS["vegetation"], False)
+        points.add(hedge, "vegetation", None, False)
     else:
         pts = _offset_wall(rng, sub, offset, 0.0, 1.2, density * 1.2)
-        points.add(pts, "fence", COLORS["fence"], False)
+        points.add(pts, "fence", None, False)
 
 
 def _offset_wall(rng, line, offset, z0, z1, density) -> np.ndarray:
@@ -394,16 +421,14 @@ def build_junctions(points: PointSet, rng, streets: Streets, nodes: np.ndarray, 
                     3.3,
                     density * 8,
                 )
-                points.add(
-                    np.concatenate([post, head]), "traffic light", COLORS["traffic light"], True
-                )
+                points.add(np.concatenate([post, head]), "traffic light", None, True)
         else:
             angle = rng.uniform(0, 2 * np.pi)
             p = center + 7.0 * np.array([np.cos(angle), np.sin(angle)])
             sign = _furniture(
                 rng, "traffic sign", p, np.array([np.cos(angle), np.sin(angle)]), density
             )
-            points.add(sign, "traffic sign", COLORS["traffic sign"], True)
+            points.add(sign, "traffic sign", None, True)
 
 
 def scan(

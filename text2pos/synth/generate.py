@@ -35,7 +35,7 @@ def district(conf: SynthConfig, index: int, length_m: float) -> tuple[np.ndarray
     """Generate one district: returns its KITTI-360 vertex array and (F, 3, 4) poses."""
     rng = np.random.default_rng([conf.seed, index])
     styles = make_styles(np.random.default_rng([conf.seed, 1_000_000]), conf.num_styles)
-    streets = street_network(rng, 300.0 + 0.3 * length_m, conf)
+    streets = street_network(rng, 300.0 + 0.45 * length_m, conf)
     route, driven = drive(rng, streets, length_m)
     points = PointSet(rng)
     style_of = rng.integers(0, len(styles), len(streets.edges))
