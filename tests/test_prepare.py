@@ -120,3 +120,19 @@ def test_config_rejects_unknown_keys():
         config.from_dict(config.PrepareConfig, {"num_hints": "six"})
     with pytest.raises(config.ConfigError, match="stride"):
         config.PrepareConfig(cell_stride_m=40.0)
+
+
+def test_changed_map_is_prepared_again(tiny_city, tmp_path):
+    import shutil
+
+    city = tmp_path / "city"
+    shutil.copytree(tiny_city, city)
+    data = prepare.main(TINY_PREPARE, city, tmp_path / "data")
+    scene = schema.read_splits(data)["val"][0]
+    cells_file = schema.scene_dir(data, scene) / "cells.npz"
+    before = cells_file.stat().st_mtime_ns
+    # Drop the last window of that district: its map changed.
+    windows = sorted((city / "data_3d_semantics" / "train" / scene / "static").glob("*.ply"))
+    windows[-1].unlink()
+    prepare.main(TINY_PREPARE, city, data)
+    assert cells_file.stat().st_mtime_ns != before

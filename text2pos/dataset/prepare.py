@@ -8,6 +8,7 @@ whose ``scene.json`` exists was finished with the same config and is skipped.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import re
 import shutil
@@ -28,7 +29,7 @@ from text2pos.dataset.descriptions import describe_scene
 from text2pos.dataset.objects import Objects, extract_objects
 from text2pos.dataset.stats import scene_stats, summarize, table
 from text2pos.errors import InputError
-from text2pos.kitti360.reader import list_drives, read_drive
+from text2pos.kitti360.reader import POSES_DIR, list_drives, read_drive, window_files
 
 # The KITTI360Pose split of the real KITTI-360 drives.
 KITTI360POSE_SPLITS = {
@@ -53,9 +54,31 @@ def sort_stuff_by_tile(objects: Objects, tile_m: float, origin: np.ndarray) -> N
         objects.rgb[a:b] = objects.rgb[a:b][order]
 
 
+def input_fingerprint(root: Path, scene: str) -> str:
+    """A hash of the scene's input files (windows and poses), to notice a changed map."""
+    digest = hashlib.blake2b(digest_size=16)
+    files = [*window_files(root, scene), root / POSES_DIR / scene / "poses.txt"]
+    for path in files:
+        digest.update(path.name.encode())
+        with open(path, "rb") as f:
+            for chunk in iter(lambda: f.read(1 << 22), b""):
+                digest.update(chunk)
+    return digest.hexdigest()
+
+
+def is_done(root: Path, scene: str, out: Path) -> bool:
+    """A scene is done when its scene.json exists and was made from the same input files."""
+    marker = schema.scene_dir(out, scene) / "scene.json"
+    if not marker.is_file():
+        return False
+    return json.loads(marker.read_text()).get("input_fingerprint") == input_fingerprint(root, scene)
+
+
 def prepare_scene(root: str, scene: str, conf_dict: dict, out: str, progress: bool = True) -> dict:
     """Prepare one scene into ``out/scenes/<scene>``; returns its statistics."""
     conf = config_module.from_dict(PrepareConfig, conf_dict)
+    marker = schema.scene_dir(Path(out), scene) / "scene.json"
+    marker.unlink(missing_ok=True)  # the scene is not done until it is written again
     drive = read_drive(Path(root), scene)
     objects = extract_objects(drive)
     if len(objects) == 0:
@@ -81,6 +104,7 @@ def prepare_scene(root: str, scene: str, conf_dict: dict, out: str, progress: bo
         Path(out), scene, objects, origin, conf.cell_stride_m, cells, cell_ids, z_range, queries
     )
     stats = scene_stats(objects, cells, queries, drive.xyz[:, :2], trajectory)
+    stats["input_fingerprint"] = input_fingerprint(Path(root), scene)
     schema.write_json(schema.scene_dir(Path(out), scene) / "scene.json", stats)
     return stats
 
@@ -131,7 +155,7 @@ def main(
             shutil.rmtree(out / "scenes", ignore_errors=True)
     out.mkdir(parents=True, exist_ok=True)
     schema.write_json(config_file, {**resolved, "source": str(root.resolve())})
-    todo = [s for s in scenes if not (schema.scene_dir(out, s) / "scene.json").is_file()]
+    todo = [s for s in scenes if not is_done(root, s, out)]
     conf_dict = config_module.to_dict(conf)
     if todo:
         if scheduler:
