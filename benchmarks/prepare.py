@@ -83,7 +83,7 @@ def run_ours(city: str, scene: str, stride: float, sample: list[int], out: str) 
     sampled = {}
     for k in sample:
         for o, graph in index.graphs.items():
-            idx, labels = graph.dbscan_in_box(boxes[k], conf.dbscan_min_samples)
+            idx, labels = graph.dbscan_in_box(boxes[k])
             if len(idx):
                 sampled[(k, o)] = keep_clusters(labels, conf.cluster_min_points)
         instances_in_box(index, boxes[k], conf)

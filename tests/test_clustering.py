@@ -19,29 +19,47 @@ def blobs(rng, n_blobs=12, size=60, spread=0.35, extent=40.0):
     return np.concatenate([pts, noise])
 
 
-def graph_of(xyz, tile_m=10.0, eps=0.75):
+def graph_of(xyz, tile_m=10.0, eps=0.75, min_samples=5):
     xyz = xyz[tile_order(xyz, tile_m, ORIGIN)]
-    return StuffGraph.build(xyz, eps, tile_m, ORIGIN), xyz
+    return StuffGraph.build(xyz, eps, min_samples, tile_m, ORIGIN), xyz
 
 
-@pytest.mark.parametrize("seed", range(6))
-def test_dbscan_in_box_equals_sklearn(seed):
+def check_box(graph, xyz, box, eps=0.75):
+    idx, labels = graph.dbscan_in_box(box)
+    x, y = xyz[:, 0], xyz[:, 1]
+    inside = np.flatnonzero((x >= box[0]) & (x < box[2]) & (y >= box[1]) & (y < box[3]))
+    np.testing.assert_array_equal(idx, inside)
+    np.testing.assert_array_equal(labels, dbscan_reference(xyz[inside], eps, graph.min_samples))
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("min_samples", [3, 5, 8])
+def test_any_box_equals_sklearn(seed, min_samples):
     rng = np.random.default_rng(seed)
-    graph, xyz = graph_of(blobs(rng))
-    for _ in range(15):
+    graph, xyz = graph_of(blobs(rng), min_samples=min_samples)
+    for _ in range(12):
         x0, y0 = rng.uniform(-25, 5, 2)
         size = rng.choice([5.0, 13.0, 30.0])
         box = np.array([x0, y0, x0 + size, y0 + size])
-        for min_samples in (3, 5, 8):
-            idx, labels = graph.dbscan_in_box(box, min_samples)
-            inside = np.flatnonzero(
-                (xyz[:, 0] >= box[0])
-                & (xyz[:, 0] < box[2])
-                & (xyz[:, 1] >= box[1])
-                & (xyz[:, 1] < box[3])
-            )
-            np.testing.assert_array_equal(idx, inside)
-            np.testing.assert_array_equal(labels, dbscan_reference(xyz[inside], 0.75, min_samples))
+        assert graph.tile_range(box) is None  # the plain expansion
+        check_box(graph, xyz, box)
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("tile_m", [3.0, 5.0, 10.0])
+@pytest.mark.parametrize("min_samples", [3, 5, 8])
+def test_tile_aligned_box_equals_sklearn(seed, tile_m, min_samples):
+    # Dense blobs cut by tile borders, so tile components are split and joined.
+    rng = np.random.default_rng(seed)
+    cloud = blobs(rng, n_blobs=25, size=80, spread=0.6)
+    graph, xyz = graph_of(cloud, tile_m, min_samples=min_samples)
+    for _ in range(12):
+        i, j = np.floor(rng.uniform(75, 115, 2) / tile_m)
+        cells = int(rng.choice([1, 2, 3, 6]))
+        corner = ORIGIN + np.array([i, j]) * tile_m
+        box = np.concatenate([corner, corner + cells * tile_m])
+        assert graph.tile_range(box) is not None  # the tile path
+        check_box(graph, xyz, box)
 
 
 def test_border_point_between_two_clusters_joins_the_first():
@@ -50,23 +68,24 @@ def test_border_point_between_two_clusters_joins_the_first():
     right = left + [2.0, 0, 0]
     bridge = np.array([[1.2, 0.0, 0.0]])
     xyz = np.concatenate([left, right, bridge])
-    graph, sorted_xyz = graph_of(xyz, eps=0.85)
-    idx, labels = graph.dbscan_in_box(np.array([-1.0, -1.0, 5.0, 5.0]), 5)
-    ref = dbscan_reference(sorted_xyz[idx], 0.85, 5)
-    np.testing.assert_array_equal(labels, ref)
-    assert len(set(ref[ref >= 0])) == 2
+    for box in ([-1.0, -1.0, 5.0, 5.0], [-10.0, -10.0, 10.0, 10.0]):  # plain, then tiles
+        graph, sorted_xyz = graph_of(xyz, eps=0.85)
+        idx, labels = graph.dbscan_in_box(np.array(box))
+        ref = dbscan_reference(sorted_xyz[idx], 0.85, 5)
+        np.testing.assert_array_equal(labels, ref)
+        assert len(set(ref[ref >= 0])) == 2
 
 
 def test_empty_box():
     graph, _ = graph_of(blobs(np.random.default_rng(0)))
-    idx, labels = graph.dbscan_in_box(np.array([500.0, 500.0, 530.0, 530.0]), 5)
+    idx, labels = graph.dbscan_in_box(np.array([500.0, 500.0, 530.0, 530.0]))
     assert len(idx) == 0 and len(labels) == 0
 
 
 def test_unsorted_points_are_refused():
     xyz = np.array([[50.0, 0, 0], [0.0, 0, 0]])
     with pytest.raises(ValueError, match="sorted by tile"):
-        StuffGraph.build(xyz, 0.75, 10.0, ORIGIN)
+        StuffGraph.build(xyz, 0.75, 5, 10.0, ORIGIN)
 
 
 def test_keep_clusters():

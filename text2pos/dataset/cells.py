@@ -36,7 +36,9 @@ def build_index(objects: Objects, conf: PrepareConfig, origin: np.ndarray) -> Sc
     graphs = {}
     for o in np.flatnonzero(objects.is_stuff):
         xyz, _ = objects.points(o)
-        graphs[int(o)] = StuffGraph.build(xyz, conf.dbscan_eps_m, conf.cell_stride_m, origin)
+        graphs[int(o)] = StuffGraph.build(
+            xyz, conf.dbscan_eps_m, conf.dbscan_min_samples, conf.cell_stride_m, origin
+        )
     bounds = np.zeros((len(objects), 4))
     for o in range(len(objects)):
         xyz, _ = objects.points(o)
@@ -111,7 +113,7 @@ def stuff_clusters_in_box(index: SceneIndex, box: np.ndarray, conf: PrepareConfi
     for o, graph in index.graphs.items():
         if not (b[o, 0] < box[2] and b[o, 2] >= box[0] and b[o, 1] < box[3] and b[o, 3] >= box[1]):
             continue
-        idx, labels = graph.dbscan_in_box(box, conf.dbscan_min_samples)
+        idx, labels = graph.dbscan_in_box(box)
         if len(idx) == 0:
             continue
         kept = keep_clusters(labels, conf.cluster_min_points)

@@ -5,26 +5,32 @@ DBSCAN on the object's points inside each cell. Run naively, every cell rebuilds
 and recomputes neighbourhoods that its overlapping neighbours have already computed: that
 cost (~0.2 s per cell) is what kept the paper at 10 m stride.
 
-Here the eps-neighbourhood graph of each stuff object is built once. DBSCAN restricted to
-a box is then a function of that graph alone: a point is *core* when it has at least
-``min_samples`` neighbours (itself included) inside the box; clusters are the connected
-components of core points; a border point joins the cluster of a core neighbour. The
-labels are exactly scikit-learn's (``dbscan_reference``), including its numbering (clusters
-in the order of their first core point) and its tie rule for border points reachable from
-several clusters (the lowest-numbered cluster, since sklearn expands clusters one after
-another in that order).
+Here the eps-neighbourhood graph of each stuff object is built once (a KD-tree pair query).
+DBSCAN restricted to a box is then a function of that graph alone: a point is *core* when
+it has at least ``min_samples`` neighbours (itself included) inside the box, and clusters
+grow from core points through the graph's edges inside the box. The expansion is
+scikit-learn's own algorithm (``dbscan_inner``), compiled, so the labels are exactly those
+of ``dbscan_reference``, including the numbering and the cluster a border point reachable
+from two clusters joins.
 
-Points of a stuff object are kept sorted by their tile (``tile_m`` squares), so the points
-of any box are a few contiguous index ranges, in increasing index order.
+Points of a stuff object are kept sorted by their tile (``tile_m`` squares, the cell
+stride), so the points of any box are a few contiguous index ranges, in increasing order.
+
+Cells are unions of whole tiles, and neighbouring cells share most of their tiles. For
+such a box the work shared between cells is done once per tile: a point's neighbours are
+counted per neighbouring tile (so its in-box degree is a sum of at most 9 counts, no edge
+visited), and the core points of each tile are joined into *tile components* through the
+edges inside the tile. A box then only joins tile components through the edges that cross
+tile borders, re-splits the rare tile component that lost a core point at the box's edge,
+and assigns border points. Any other box (a query position's) takes the plain expansion.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 # Tile keys are tx * KEY_STRIDE + ty; districts are far smaller than KEY_STRIDE tiles.
@@ -48,30 +54,65 @@ class StuffGraph:
     """One stuff object's points (sorted by tile) and their eps-neighbourhood graph.
 
     ``xyz``: (P, 3); ``keys``: (P,) sorted tile keys; ``indptr`` (P+1,), ``indices`` (E,)
-    int32: CSR adjacency of the pairs within ``eps`` (self excluded).
+    int32: CSR adjacency of the pairs within ``eps`` (self excluded). Per point: ``tx``,
+    ``ty`` its tile; ``counts`` (P, 9) its neighbours per neighbouring tile
+    (``(dx + 1) * 3 + dy + 1``); ``component`` its tile component (-1: never core).
+    ``cross_indptr`` / ``cross_indices``: the CSR of the edges between core points of
+    different tiles.
     """
 
     xyz: np.ndarray
     keys: np.ndarray
     tile_m: float
     origin: np.ndarray
+    min_samples: int
     indptr: np.ndarray
     indices: np.ndarray
+    tx: np.ndarray
+    ty: np.ndarray
+    counts: np.ndarray
+    component: np.ndarray
+    cross_indptr: np.ndarray
+    cross_indices: np.ndarray
 
     def __post_init__(self) -> None:
         self._local = np.full(len(self.xyz), -1, np.int32)
+        n_components = int(self.component.max(initial=-1)) + 1
+        self._representative = np.full(n_components, -1, np.int32)
+        self._split = np.zeros(n_components, np.bool_)
 
     @classmethod
-    def build(cls, xyz: np.ndarray, eps: float, tile_m: float, origin: np.ndarray) -> StuffGraph:
+    def build(
+        cls, xyz: np.ndarray, eps: float, min_samples: int, tile_m: float, origin: np.ndarray
+    ) -> StuffGraph:
+        if tile_m <= eps:
+            raise ValueError(f"tiles ({tile_m} m) must be larger than eps ({eps} m)")
         keys = tile_keys(xyz, tile_m, origin)
         if np.any(np.diff(keys) < 0):
             raise ValueError("stuff points must be sorted by tile (use tile_order)")
         pairs = cKDTree(xyz).query_pairs(eps, output_type="ndarray")
-        src = np.concatenate([pairs[:, 0], pairs[:, 1]])
-        dst = np.concatenate([pairs[:, 1], pairs[:, 0]])
-        order = np.lexsort((dst, src))  # rows by source, neighbours sorted within a row
-        indptr = np.concatenate([[0], np.cumsum(np.bincount(src, minlength=len(xyz)))])
-        return cls(xyz, keys, tile_m, np.asarray(origin), indptr, dst[order].astype(np.int32))
+        indptr, indices = _symmetric_csr(pairs, len(xyz))
+        del pairs
+        tx = (keys // KEY_STRIDE).astype(np.int32)
+        ty = (keys % KEY_STRIDE).astype(np.int32)
+        counts, component, cross_indptr, cross_indices = _tile_structure(
+            indptr, indices, tx, ty, min_samples
+        )
+        return cls(
+            xyz,
+            keys,
+            tile_m,
+            np.asarray(origin),
+            min_samples,
+            indptr,
+            indices,
+            tx,
+            ty,
+            counts,
+            component,
+            cross_indptr,
+            cross_indices,
+        )
 
     def points_in_box(self, box: np.ndarray) -> np.ndarray:
         """Indices (increasing) of the points with x0 <= x < x1 and y0 <= y < y1.
@@ -90,7 +131,18 @@ class StuffGraph:
         inside = (xy[:, 0] >= x0) & (xy[:, 0] < x1) & (xy[:, 1] >= y0) & (xy[:, 1] < y1)
         return idx[inside]
 
-    def dbscan_in_box(self, box: np.ndarray, min_samples: int) -> tuple[np.ndarray, np.ndarray]:
+    def tile_range(self, box: np.ndarray) -> tuple[int, int, int, int] | None:
+        """The tiles ``tx0, tx1, ty0, ty1`` (inclusive) that make up ``box``, or None when the
+        box is not a union of whole tiles."""
+        ox, oy = self.origin
+        t = [(box[0] - ox) / self.tile_m, (box[2] - ox) / self.tile_m]
+        t += [(box[1] - oy) / self.tile_m, (box[3] - oy) / self.tile_m]
+        r = [round(v) for v in t]
+        if any(abs(v - w) > 1e-9 for v, w in zip(t, r)) or r[0] < 0 or r[2] < 0:
+            return None
+        return r[0], r[1] - 1, r[2], r[3] - 1
+
+    def dbscan_in_box(self, box: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """DBSCAN of the points in ``box``, identical to ``dbscan_reference`` on them.
 
         Returns:
@@ -98,42 +150,269 @@ class StuffGraph:
             labels: (n,) int64 cluster per point, -1 for noise, numbered as sklearn does.
         """
         idx = self.points_in_box(box)
-        n = len(idx)
-        if n == 0:
-            return idx, np.zeros(0, np.int64)
-        starts, ends = self.indptr[idx], self.indptr[idx + 1]
-        dst = self.indices[_ranges(starts, ends)]
-        src = np.repeat(np.arange(n, dtype=np.int32), ends - starts)
-        # Global-to-local map through a scratch array (reset before returning).
-        self._local[idx] = np.arange(n, dtype=np.int32)
-        local = self._local[dst]
-        self._local[idx] = -1
-        inside = local >= 0
-        src, dst = src[inside], local[inside]
-        core = np.bincount(src, minlength=n) + 1 >= min_samples
-        labels = np.full(n, -1, np.int64)
-        if not core.any():
-            return idx, labels
-        both = core[src] & core[dst]
-        # src is non-decreasing, so the CSR matrix can be assembled without sorting.
-        indptr = np.concatenate([[0], np.cumsum(np.bincount(src[both], minlength=n))])
-        graph = csr_matrix((np.ones(int(both.sum()), np.int8), dst[both], indptr), (n, n))
-        graph.has_sorted_indices = True  # rows keep the sorted order of the global graph
-        # The graph is symmetric, so strong components are the undirected ones, and
-        # scipy needs no transpose for them.
-        _, component = connected_components(graph, directed=True, connection="strong")
-        core_idx = np.flatnonzero(core)
-        comps, first = np.unique(component[core_idx], return_index=True)
-        rank = np.empty(component.max() + 1, np.int64)
-        rank[comps[np.argsort(first)]] = np.arange(len(comps))
-        labels[core_idx] = rank[component[core_idx]]
-        border = ~core[src] & core[dst]
-        if border.any():
-            best = np.full(n, np.iinfo(np.int64).max)
-            np.minimum.at(best, src[border], labels[dst[border]])
-            reached = best != np.iinfo(np.int64).max
-            labels[reached] = best[reached]
+        tiles = self.tile_range(box)
+        if tiles is not None:
+            # Whole tiles: valid only if the box's points are exactly its tiles' points
+            # (a point on a tile border could round to the other side).
+            tx0, tx1, ty0, ty1 = tiles
+            tx = np.arange(tx0, tx1 + 1)
+            lo = np.searchsorted(self.keys, tx * KEY_STRIDE + ty0, "left")
+            hi = np.searchsorted(self.keys, tx * KEY_STRIDE + ty1, "right")
+            if int((hi - lo).sum()) == len(idx) and np.array_equal(_ranges(lo, hi), idx):
+                labels = _dbscan_tiles(
+                    idx,
+                    tx0,
+                    tx1,
+                    ty0,
+                    ty1,
+                    self.indptr,
+                    self.indices,
+                    self.tx,
+                    self.ty,
+                    self.counts,
+                    self.component,
+                    self.cross_indptr,
+                    self.cross_indices,
+                    self._local,
+                    self._representative,
+                    self._split,
+                    self.min_samples,
+                )
+                return idx, labels
+        labels = _dbscan_kernel(idx, self.indptr, self.indices, self._local, self.min_samples)
         return idx, labels
+
+
+@numba.njit(cache=True, nogil=True)
+def _dbscan_kernel(idx, indptr, indices, local, min_samples):  # pragma: no cover (compiled)
+    """sklearn's ``dbscan_inner`` on the subgraph induced by ``idx``.
+
+    ``local`` is a scratch map from point index to position in ``idx`` (-1 elsewhere); it is
+    restored before returning. Core: at least ``min_samples`` neighbours in the box, the
+    point itself included. Clusters grow depth-first from each unlabelled core point in index
+    order, so numbering and the label of a border point reached by two clusters are sklearn's.
+    """
+    n = idx.shape[0]
+    for i in range(n):
+        local[idx[i]] = i
+    core = np.zeros(n, np.bool_)
+    for i in range(n):
+        count = 1
+        for e in range(indptr[idx[i]], indptr[idx[i] + 1]):
+            if local[indices[e]] >= 0:
+                count += 1
+        core[i] = count >= min_samples
+    labels = np.full(n, -1, np.int64)
+    stack = np.empty(n, np.int64)
+    label = 0
+    for start in range(n):
+        if labels[start] != -1 or not core[start]:
+            continue
+        top = 0
+        i = start
+        while True:
+            if labels[i] == -1:
+                labels[i] = label
+                if core[i]:
+                    for e in range(indptr[idx[i]], indptr[idx[i] + 1]):
+                        v = local[indices[e]]
+                        if v >= 0 and labels[v] == -1:
+                            if top == stack.shape[0]:
+                                grown = np.empty(2 * top, np.int64)
+                                grown[:top] = stack
+                                stack = grown
+                            stack[top] = v
+                            top += 1
+            if top == 0:
+                break
+            top -= 1
+            i = stack[top]
+        label += 1
+    for i in range(n):
+        local[idx[i]] = -1
+    return labels
+
+
+@numba.njit(cache=True, nogil=True)
+def _find(parent, i):  # pragma: no cover (compiled)
+    root = i
+    while parent[root] != root:
+        root = parent[root]
+    while parent[i] != root:
+        parent[i], i = root, parent[i]
+    return root
+
+
+@numba.njit(cache=True, nogil=True)
+def _union(parent, i, j):  # pragma: no cover (compiled)
+    a, b = _find(parent, i), _find(parent, j)
+    if a != b:
+        parent[max(a, b)] = min(a, b)
+
+
+@numba.njit(cache=True, nogil=True)
+def _symmetric_csr(pairs, n):  # pragma: no cover (compiled)
+    """CSR adjacency (both directions) of an (E, 2) pair list, by counting sort."""
+    indptr = np.zeros(n + 1, np.int64)
+    for e in range(pairs.shape[0]):
+        indptr[pairs[e, 0] + 1] += 1
+        indptr[pairs[e, 1] + 1] += 1
+    for p in range(n):
+        indptr[p + 1] += indptr[p]
+    fill = indptr[:-1].copy()
+    indices = np.empty(indptr[n], np.int32)
+    for e in range(pairs.shape[0]):
+        a, b = pairs[e, 0], pairs[e, 1]
+        indices[fill[a]] = b
+        fill[a] += 1
+        indices[fill[b]] = a
+        fill[b] += 1
+    return indptr, indices
+
+
+@numba.njit(cache=True, nogil=True)
+def _tile_structure(indptr, indices, tx, ty, min_samples):  # pragma: no cover (compiled)
+    """Per point: neighbours per neighbouring tile, and tile components of the points that
+    are core when nothing is cut off; the CSR of the core-core edges crossing tiles."""
+    n = tx.shape[0]
+    counts = np.zeros((n, 9), np.int32)
+    for p in range(n):
+        for e in range(indptr[p], indptr[p + 1]):
+            q = indices[e]
+            counts[p, (tx[q] - tx[p] + 1) * 3 + ty[q] - ty[p] + 1] += 1
+    core = np.zeros(n, np.bool_)
+    for p in range(n):
+        core[p] = counts[p].sum() + 1 >= min_samples
+    parent = np.arange(n)
+    cross_count = np.zeros(n + 1, np.int64)
+    for p in range(n):
+        if not core[p]:
+            continue
+        for e in range(indptr[p], indptr[p + 1]):
+            q = indices[e]
+            if core[q]:
+                if tx[q] == tx[p] and ty[q] == ty[p]:
+                    _union(parent, p, q)
+                else:
+                    cross_count[p + 1] += 1
+    component = np.full(n, -1, np.int32)
+    numbers = np.full(n, -1, np.int32)
+    k = 0
+    for p in range(n):
+        if core[p]:
+            r = _find(parent, p)
+            if numbers[r] == -1:
+                numbers[r] = k
+                k += 1
+            component[p] = numbers[r]
+    cross_indptr = np.cumsum(cross_count)
+    cross_indices = np.empty(cross_indptr[n], np.int32)
+    for p in range(n):
+        if not core[p]:
+            continue
+        f = cross_indptr[p]
+        for e in range(indptr[p], indptr[p + 1]):
+            q = indices[e]
+            if core[q] and not (tx[q] == tx[p] and ty[q] == ty[p]):
+                cross_indices[f] = q
+                f += 1
+    return counts, component, cross_indptr, cross_indices
+
+
+@numba.njit(cache=True, nogil=True)
+def _dbscan_tiles(
+    idx,
+    tx0,
+    tx1,
+    ty0,
+    ty1,
+    indptr,
+    indices,
+    tx,
+    ty,
+    counts,
+    component,
+    cross_indptr,
+    cross_indices,
+    local,
+    representative,
+    split,
+    min_samples,
+):  # pragma: no cover (compiled)
+    """DBSCAN of a box made of whole tiles, from the per-tile structure (module docstring).
+
+    Scratch arrays ``local``, ``representative`` (-1) and ``split`` (False) are restored.
+    """
+    n = idx.shape[0]
+    for i in range(n):
+        local[idx[i]] = i
+    # 1. Core in the box: the neighbours in the tiles that belong to the box.
+    core = np.zeros(n, np.bool_)
+    for i in range(n):
+        p = idx[i]
+        if component[p] < 0:
+            continue
+        degree = 1
+        for dx in range(-1, 2):
+            if tx0 <= tx[p] + dx <= tx1:
+                for dy in range(-1, 2):
+                    if ty0 <= ty[p] + dy <= ty1:
+                        degree += counts[p, (dx + 1) * 3 + dy + 1]
+        core[i] = degree >= min_samples
+        if not core[i]:
+            split[component[p]] = True  # lost a core point at the box's edge
+    # 2. Tile components: one node each, unless split (then through intra-tile edges).
+    parent = np.arange(n)
+    for i in range(n):
+        if core[i]:
+            c = component[idx[i]]
+            if not split[c]:
+                if representative[c] == -1:
+                    representative[c] = i
+                parent[i] = representative[c]
+    for i in range(n):
+        p = idx[i]
+        if core[i] and split[component[p]]:
+            for e in range(indptr[p], indptr[p + 1]):
+                j = local[indices[e]]
+                if j > i and core[j] and component[indices[e]] == component[p]:
+                    _union(parent, i, j)
+    # 3. Join through the core-core edges that cross tile borders inside the box.
+    for i in range(n):
+        if core[i]:
+            p = idx[i]
+            for e in range(cross_indptr[p], cross_indptr[p + 1]):
+                j = local[cross_indices[e]]
+                if j > i and core[j]:
+                    _union(parent, i, j)
+    # 4. Number clusters by their first core point, as sklearn does.
+    labels = np.full(n, -1, np.int64)
+    number = np.full(n, -1, np.int64)
+    label = 0
+    for i in range(n):
+        if core[i]:
+            r = _find(parent, i)
+            if number[r] == -1:
+                number[r] = label
+                label += 1
+            labels[i] = number[r]
+    # 5. A border point joins the lowest-numbered cluster among its core neighbours.
+    for i in range(n):
+        if not core[i]:
+            p = idx[i]
+            best = -1
+            for e in range(indptr[p], indptr[p + 1]):
+                j = local[indices[e]]
+                if j >= 0 and core[j] and (best == -1 or labels[j] < best):
+                    best = labels[j]
+            labels[i] = best
+    for i in range(n):
+        p = idx[i]
+        local[p] = -1
+        if component[p] >= 0:
+            representative[component[p]] = -1
+            split[component[p]] = False
+    return labels
 
 
 def _ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
