@@ -136,3 +136,22 @@ def test_changed_map_is_prepared_again(tiny_city, tmp_path):
     windows[-1].unlink()
     prepare.main(TINY_PREPARE, city, data)
     assert cells_file.stat().st_mtime_ns != before
+
+
+def test_bad_window_fails_cleanly(tiny_city, tmp_path):
+    import shutil
+
+    from text2pos.cli import main as cli
+
+    city = tmp_path / "city"
+    shutil.copytree(tiny_city, city)
+    scene = json.loads((city / "splits.json").read_text())["test"][0]
+    window = sorted((city / "data_3d_semantics" / "train" / scene / "static").glob("*.ply"))[0]
+    window.write_bytes(window.read_bytes()[:1000])  # truncated
+    out = tmp_path / "data"
+    assert cli(["prepare", "--kitti360", str(city), "--out", str(out)]) == 2
+    assert not (schema.scene_dir(out, scene)).exists()  # nothing of the bad scene
+    assert not (out / "stats.json").exists()
+    # the finished scenes are complete and are kept for the next run
+    for done in json.loads((city / "splits.json").read_text())["train"]:
+        assert (schema.scene_dir(out, done) / "scene.json").is_file()

@@ -77,14 +77,14 @@ def _import(args: argparse.Namespace) -> None:
 
 
 def _demo(args: argparse.Namespace) -> None:
-    from text2pos.dataset import prepare
+    from text2pos.dataset import plot, prepare
     from text2pos.synth import generate
 
     out = Path(args.out)
     city = generate.main(config_module.SYNTH_PRESETS["small"], out / "city")
     data = prepare.main(config_module.PrepareConfig(), city, out / "data", workers=args.workers)
-    print(f"\ncity: {city}\ndataset: {data}")
-    print(f"next: text2pos plot-map {data} --out {out / 'map.png'}")
+    picture = plot.plot_map(data, None, out / "map.png")
+    print(f"\ncity (KITTI-360 layout): {city}\ndataset: {data}\nmap of a district: {picture}")
 
 
 def build_parser() -> argparse.ArgumentParser:
