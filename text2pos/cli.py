@@ -76,6 +76,38 @@ def _import(args: argparse.Namespace) -> None:
     print(f"wrote dataset to {out}")
 
 
+def _overrides(args: argparse.Namespace) -> dict:
+    overrides = {}
+    for item in args.set or []:
+        key, _, value = item.partition("=")
+        try:
+            overrides[key] = json.loads(value)
+        except json.JSONDecodeError:
+            overrides[key] = value
+    for key in ("epochs", "seed", "device"):
+        if getattr(args, key, None) is not None:
+            overrides[key] = getattr(args, key)
+    return overrides
+
+
+def _train(args: argparse.Namespace) -> None:
+    if args.device == "cuda":
+        import torch
+
+        if not torch.cuda.is_available():
+            raise InputError("--device cuda: no CUDA device is available")
+    if args.stage == "pointnet":
+        from text2pos.training import pretrain
+
+        conf = config_module.replace(
+            config_module.PRETRAIN_PRESETS[args.preset], **_overrides(args)
+        )
+        path = pretrain.main(conf, Path(args.data), Path(args.out))
+    else:
+        raise InputError(f"train {args.stage}: not implemented yet")
+    print(f"wrote {path}")
+
+
 def _demo(args: argparse.Namespace) -> None:
     from text2pos.dataset import plot, prepare
     from text2pos.synth import generate
@@ -160,6 +192,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("input", help="folder with cells/<scene>.pkl and poses/<scene>.pkl")
     p.add_argument("data", help="dataset folder to write")
     p.set_defaults(func=_import)
+
+    p = sub.add_parser(
+        "train", help="train PointNet++, the coarse or the fine model", formatter_class=fmt
+    )
+    p.add_argument("stage", choices=["pointnet", "coarse", "fine"])
+    p.add_argument("--data", required=True, help="prepared dataset folder")
+    p.add_argument("--out", required=True, help="run folder; writes <stage>.pt there")
+    p.add_argument("--preset", choices=["paper", "best"], default="best")
+    p.add_argument("--epochs", type=int, help="override the preset's epochs")
+    p.add_argument("--seed", type=int, help="override the preset's seed")
+    p.add_argument("--device", choices=["cpu", "cuda"], help="default cpu")
+    p.add_argument("--pointnet", help="RUN/pointnet.pt (coarse and fine)")
+    p.add_argument("--set", action="append", metavar="KEY=JSON", help="any other config field")
+    p.set_defaults(func=_train)
 
     p = sub.add_parser(
         "demo", help="the whole chain on the embedded small synthetic city", formatter_class=fmt

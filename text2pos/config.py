@@ -146,3 +146,51 @@ class PrepareConfig:
             raise ConfigError("num_hints must be at least 1")
         if self.positions_per_location < 1:
             raise ConfigError("positions_per_location must be at least 1")
+
+
+@dataclass(frozen=True)
+class PointNetConfig:
+    """PointNet++ backbone (single-scale grouping); points in each object's unit sphere."""
+
+    num_points: int = 256  # points sampled per object
+    centers: tuple[int, ...] = (64, 16)  # per set-abstraction level
+    radii: tuple[float, ...] = (0.25, 0.5)
+    neighbors: tuple[int, ...] = (32, 32)
+    widths: tuple[tuple[int, ...], ...] = ((32, 32, 64), (64, 64, 128))
+    global_widths: tuple[int, ...] = (128, 256)
+    feature_dim: int = 256
+
+    def __post_init__(self) -> None:
+        n = len(self.centers)
+        if not (len(self.radii) == len(self.neighbors) == len(self.widths) == n):
+            raise ConfigError("centers, radii, neighbors and widths need one entry per level")
+
+
+@dataclass(frozen=True)
+class PretrainConfig:
+    """PointNet++ pretraining on object classification (paper: Adam, lr 0.003, batch 32)."""
+
+    model: PointNetConfig = PointNetConfig()
+    epochs: int = 8
+    batch_size: int = 32
+    lr: float = 0.003
+    max_objects: int = 20000  # training objects sampled per epoch (class-balanced)
+    rotations: int = 4  # cached feature sets, one per rotation about z (augmentation)
+    seed: int = 0
+    device: str = "cpu"
+
+
+PRETRAIN_PRESETS: dict[str, PretrainConfig] = {
+    "paper": PretrainConfig(),
+    # Three set-abstraction levels, as the paper's backbone, and a larger batch.
+    "best": PretrainConfig(
+        model=PointNetConfig(
+            centers=(128, 32, 8),
+            radii=(0.2, 0.4, 0.8),
+            neighbors=(32, 32, 16),
+            widths=((32, 32, 64), (64, 64, 128), (128, 128, 256)),
+            global_widths=(256, 256),
+        ),
+        batch_size=64,
+    ),
+}

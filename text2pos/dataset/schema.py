@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from text2pos.dataset.cells import Cells, in_box
+from text2pos.dataset.clustering import KEY_STRIDE, tile_keys
 from text2pos.dataset.descriptions import Queries
 from text2pos.dataset.objects import Objects
 from text2pos.errors import InputError
@@ -142,6 +143,7 @@ class Scene:
         self.objects = load_npz(d / "objects.npz")
         self.cells = load_npz(d / "cells.npz")
         self.queries = load_npz(d / "queries.npz")
+        self._keys: dict[int, np.ndarray] = {}
         self._blocks = {
             (int(c), int(o)): k
             for k, (c, o) in enumerate(zip(self.cells["block_cell"], self.cells["block_object"]))
@@ -157,7 +159,29 @@ class Scene:
 
     def _object_points(self, o: int) -> tuple[np.ndarray, np.ndarray]:
         a, b = self.objects["offsets"][o], self.objects["offsets"][o + 1]
-        return self.objects["xyz"][a:b].astype(np.float64), self.objects["rgb"][a:b]
+        return self.objects["xyz"][a:b], self.objects["rgb"][a:b]
+
+    def _in_box(self, o: int, box: np.ndarray) -> np.ndarray:
+        """Indices (increasing) of object o's points inside ``box``.
+
+        A stuff object's points are sorted by tile, so only the tiles under the box are read.
+        """
+        xyz, _ = self._object_points(o)
+        tile_m = float(self.objects["tile_m"])
+        if not self.objects["is_stuff"][o] or tile_m <= 0:
+            return np.flatnonzero(in_box(xyz.astype(np.float64), box))
+        if o not in self._keys:
+            self._keys[o] = tile_keys(xyz.astype(np.float64), tile_m, self.objects["origin"])
+        keys = self._keys[o]
+        ox, oy = self.objects["origin"]
+        tx = np.arange(
+            int(np.floor((box[0] - ox) / tile_m)), int(np.floor((box[2] - ox) / tile_m)) + 1
+        )
+        ty0, ty1 = int(np.floor((box[1] - oy) / tile_m)), int(np.floor((box[3] - oy) / tile_m))
+        lo = np.searchsorted(keys, tx * KEY_STRIDE + ty0, "left")
+        hi = np.searchsorted(keys, tx * KEY_STRIDE + ty1, "right")
+        idx = np.concatenate([np.arange(a, b) for a, b in zip(lo, hi)])
+        return idx[in_box(xyz[idx].astype(np.float64), box)]
 
     def cell(self, c: int) -> dict[str, Any]:
         """Cell c with its objects' points normalised to the cell (xy in [0, 1)).
@@ -174,14 +198,12 @@ class Scene:
         objects = []
         for o, k in zip(cells["object_source"][a:b], cells["object_cluster"][a:b]):
             xyz, rgb = self._object_points(int(o))
-            mask = in_box(xyz, box)
+            mask = self._in_box(int(o), box)
             if k > 0:
                 block = self._blocks[(c, int(o))]
                 lo, hi = cells["block_offsets"][block], cells["block_offsets"][block + 1]
-                inside = np.flatnonzero(mask)
-                mask = np.zeros(len(xyz), bool)
-                mask[inside[cells["labels"][lo:hi] == k]] = True
-            pts = (xyz[mask] - [box[0], box[1], z0]) / size
+                mask = mask[cells["labels"][lo:hi] == k]
+            pts = (xyz[mask].astype(np.float64) - [box[0], box[1], z0]) / size
             objects.append(
                 {
                     "source": int(o),

@@ -1,0 +1,85 @@
+"""PointNet++ (Qi et al., NeurIPS 2017), single-scale grouping, in plain torch.
+
+Text2Pos encodes every instance's points (xyz + rgb) with a PointNet++ backbone pretrained
+on object classification. Steps of the backbone:
+1. set abstraction levels: farthest point sampling picks centres, a ball query groups their
+   neighbours, a shared MLP embeds each neighbour (relative xyz + features), max pooling;
+2. a global level: a shared MLP on all remaining centres and max pooling to one vector.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from text2pos.config import PointNetConfig
+from text2pos.models.ops import ball_query, farthest_point_sample, gather
+
+
+def mlp(dims: list[int], last_activation: bool = True) -> nn.Sequential:
+    """Linear layers with ReLU between them (and after the last one if asked)."""
+    layers: list[nn.Module] = []
+    for i in range(len(dims) - 1):
+        layers.append(nn.Linear(dims[i], dims[i + 1]))
+        if i < len(dims) - 2 or last_activation:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+class SetAbstraction(nn.Module):
+    def __init__(self, centers: int, radius: float, neighbors: int, in_dim: int, widths) -> None:
+        super().__init__()
+        self.centers, self.radius, self.neighbors = centers, radius, neighbors
+        self.mlp = mlp([in_dim + 3, *widths])
+
+    def forward(
+        self, xyz: torch.Tensor, features: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """xyz (B, N, 3), features (B, N, C) -> centres (B, S, 3), features (B, S, C')."""
+        centers = gather(xyz, farthest_point_sample(xyz, self.centers))
+        group = ball_query(xyz, centers, self.radius, self.neighbors)  # (B, S, K)
+        relative = (gather(xyz, group) - centers[:, :, None]) / self.radius
+        grouped = torch.cat([relative, gather(features, group)], dim=-1)
+        return centers, self.mlp(grouped).max(dim=2).values
+
+
+class PointNet2(nn.Module):
+    """Object points -> one feature vector.
+
+    ``forward(points)``: points (B, N, 6), xyz in the object's unit sphere and rgb in [0, 1]
+    -> features (B, feature_dim).
+    """
+
+    def __init__(self, conf: PointNetConfig) -> None:
+        super().__init__()
+        self.conf = conf
+        levels, in_dim = [], 3
+        for c, r, k, w in zip(conf.centers, conf.radii, conf.neighbors, conf.widths):
+            levels.append(SetAbstraction(c, r, k, in_dim, w))
+            in_dim = w[-1]
+        self.levels = nn.ModuleList(levels)
+        self.global_mlp = mlp(
+            [in_dim + 3, *conf.global_widths, conf.feature_dim], last_activation=False
+        )
+
+    def forward(self, points: torch.Tensor) -> torch.Tensor:
+        xyz, features = points[..., :3], points[..., 3:]
+        for level in self.levels:
+            xyz, features = level(xyz, features)
+        return self.global_mlp(torch.cat([xyz, features], dim=-1)).max(dim=1).values
+
+
+class ObjectClassifier(nn.Module):
+    """PointNet++ with a class head, for pretraining on the dataset's objects.
+
+    ``forward(points, log_size)``: points (B, N, 6), log_size (B, 3) log of the object's
+    extent in metres (the unit-sphere normalisation removes size) -> logits (B, classes).
+    """
+
+    def __init__(self, conf: PointNetConfig, num_classes: int) -> None:
+        super().__init__()
+        self.backbone = PointNet2(conf)
+        self.head = mlp([conf.feature_dim + 3, 128, num_classes], last_activation=False)
+
+    def forward(self, points: torch.Tensor, log_size: torch.Tensor) -> torch.Tensor:
+        return self.head(torch.cat([torch.relu(self.backbone(points)), log_size], dim=-1))
