@@ -103,6 +103,13 @@ def _train(args: argparse.Namespace) -> None:
             config_module.PRETRAIN_PRESETS[args.preset], **_overrides(args)
         )
         path = pretrain.main(conf, Path(args.data), Path(args.out))
+    elif args.stage == "coarse":
+        from text2pos.training import coarse
+
+        if not args.pointnet:
+            raise InputError("train coarse: give --pointnet RUN/pointnet.pt")
+        conf = config_module.replace(config_module.COARSE_PRESETS[args.preset], **_overrides(args))
+        path = coarse.main(conf, Path(args.data), Path(args.pointnet), Path(args.out))
     else:
         raise InputError(f"train {args.stage}: not implemented yet")
     print(f"wrote {path}")

@@ -194,3 +194,54 @@ PRETRAIN_PRESETS: dict[str, PretrainConfig] = {
         batch_size=64,
     ),
 }
+
+
+@dataclass(frozen=True)
+class CoarseModelConfig:
+    dim: int = 256
+    cell_encoder: str = "edgeconv"  # edgeconv | transformer
+    text_encoder: str = "lstm"  # lstm | sentence (frozen MiniLM per hint + trained head)
+    edgeconv_k: int = 8
+    layers: int = 2
+    size_embedding: bool = False  # instance log extent and point count
+    sentence_dim: int = 384
+
+    def __post_init__(self) -> None:
+        if self.cell_encoder not in ("edgeconv", "transformer"):
+            raise ConfigError(f"cell_encoder: {self.cell_encoder!r} is not edgeconv or transformer")
+        if self.text_encoder not in ("lstm", "sentence"):
+            raise ConfigError(f"text_encoder: {self.text_encoder!r} is not lstm or sentence")
+
+
+@dataclass(frozen=True)
+class CoarseConfig:
+    """Text-to-cell retrieval training (paper: Adam, batch 64, lr 1e-3, margin 0.35)."""
+
+    model: CoarseModelConfig = CoarseModelConfig()
+    loss: str = "ranking"  # ranking | infonce
+    margin: float = 0.35
+    temperature: float = 0.1
+    hard_negatives: float = 0.0  # share of batches drawn from neighbouring cells
+    epochs: int = 16
+    batch_size: int = 64
+    lr: float = 1e-3
+    augment: bool = True  # hint shuffling, cell flips with direction words, instance rotation
+    seed: int = 0
+    device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        if self.loss not in ("ranking", "infonce"):
+            raise ConfigError(f"loss: {self.loss!r} is not ranking or infonce")
+
+
+COARSE_PRESETS: dict[str, CoarseConfig] = {
+    "paper": CoarseConfig(),
+    "best": CoarseConfig(
+        model=CoarseModelConfig(
+            cell_encoder="transformer", text_encoder="sentence", size_embedding=True
+        ),
+        loss="infonce",
+        hard_negatives=0.5,
+        lr=5e-4,
+    ),
+}

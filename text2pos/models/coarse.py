@@ -1,0 +1,114 @@
+"""Coarse localization (Text2Pos Sec. 4.1): text-to-cell retrieval.
+
+A description and a cell are embedded into one space; cells are ranked by cosine
+similarity. Cell encoders: the paper's EdgeConv over the instance embeddings followed by
+max pooling, or a transformer over the instances. Losses: the paper's bidirectional pairwise
+ranking loss (margin 0.35) or symmetric InfoNCE with a temperature.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from text2pos.config import CoarseModelConfig
+from text2pos.models.instance import InstanceEncoder
+from text2pos.models.ops import gather, knn
+from text2pos.models.pointnet2 import mlp
+from text2pos.models.text import LSTMTextEncoder, SentenceHintEncoder
+
+
+class EdgeConvCellEncoder(nn.Module):
+    """EdgeConv (Wang et al., TOG 2019): h_i = max_j MLP([x_i, x_j - x_i]) over the k nearest
+    instances j in embedding space, then max pooling over the cell's instances."""
+
+    def __init__(self, dim: int, k: int = 8) -> None:
+        super().__init__()
+        self.k = k
+        self.edge = mlp([2 * dim, dim, dim])
+        self.out = nn.Linear(dim, dim)
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """x (B, N, D) instance embeddings, mask (B, N) True for real instances -> (B, D)."""
+        neighbors = gather(x, knn(x, self.k, mask))  # (B, N, k, D)
+        center = x[:, :, None].expand_as(neighbors)
+        h = self.edge(torch.cat([center, neighbors - center], dim=-1)).max(dim=2).values
+        h = h.masked_fill(~mask[..., None], float("-inf")).max(dim=1).values
+        return self.out(h)
+
+
+class TransformerCellEncoder(nn.Module):
+    """Self-attention over the cell's instances (padding masked), then max pooling."""
+
+    def __init__(self, dim: int, layers: int = 2, heads: int = 4) -> None:
+        super().__init__()
+        layer = nn.TransformerEncoderLayer(dim, heads, 2 * dim, dropout=0.0, batch_first=True)
+        self.transformer = nn.TransformerEncoder(layer, layers, enable_nested_tensor=False)
+        self.out = nn.Linear(dim, dim)
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """x (B, N, D) instance embeddings, mask (B, N) True for real instances -> (B, D)."""
+        h = self.transformer(x, src_key_padding_mask=~mask)
+        h = h.masked_fill(~mask[..., None], float("-inf")).max(dim=1).values
+        return self.out(h)
+
+
+class CoarseModel(nn.Module):
+    """Text and cell branches of the retrieval model."""
+
+    def __init__(self, conf: CoarseModelConfig, vocabulary_size: int, feature_dim: int) -> None:
+        super().__init__()
+        self.conf = conf
+        self.instances = InstanceEncoder(feature_dim, conf.dim, with_size=conf.size_embedding)
+        if conf.cell_encoder == "edgeconv":
+            self.cell = EdgeConvCellEncoder(conf.dim, conf.edgeconv_k)
+        else:
+            self.cell = TransformerCellEncoder(conf.dim, conf.layers)
+        if conf.text_encoder == "lstm":
+            self.text = LSTMTextEncoder(vocabulary_size, conf.dim)
+        else:
+            self.text = SentenceHintEncoder(conf.sentence_dim, conf.dim, conf.layers)
+
+    def forward(
+        self, text: dict[str, torch.Tensor], cells: dict[str, torch.Tensor]
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Embeddings (B, dim) of B descriptions and of their B cells (see below)."""
+        return self.encode_text(text), self.encode_cells(cells)
+
+    def encode_cells(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Cells: the inputs of ``InstanceEncoder`` and ``mask`` (B, N) -> (B, dim), unit norm."""
+        return F.normalize(self.cell(self.instances(batch), batch["mask"]), dim=-1)
+
+    def encode_text(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Descriptions: ``tokens`` (B, H, L) or ``hint_embeddings`` (B, H, S) -> (B, dim)."""
+        return F.normalize(self.text(batch)[0], dim=-1)
+
+
+def ranking_loss(
+    text: torch.Tensor, cells: torch.Tensor, same: torch.Tensor, margin: float
+) -> torch.Tensor:
+    """The paper's bidirectional pairwise ranking loss (Kiros et al.), summed over the
+    negatives and averaged over the batch.
+
+    text, cells: (B, D) unit embeddings of matching pairs; same (B, B) True where
+    descriptions i and j share a cell (those are not negatives).
+    """
+    sim = text @ cells.T
+    positive = sim.diagonal()
+    negatives = ~same
+    text_to_cell = (margin - positive[:, None] + sim).clamp(min=0) * negatives
+    cell_to_text = (margin - positive[None, :] + sim).clamp(min=0) * negatives
+    return (text_to_cell.sum() + cell_to_text.sum()) / len(text)
+
+
+def info_nce_loss(
+    text: torch.Tensor, cells: torch.Tensor, same: torch.Tensor, temperature: float
+) -> torch.Tensor:
+    """Symmetric InfoNCE: cross-entropy of each description over the batch's cells and of
+    each cell over the descriptions; other pairs of the same cell are left out."""
+    logits = (text @ cells.T) / temperature
+    off_diagonal_same = same & ~torch.eye(len(text), dtype=torch.bool, device=text.device)
+    logits = logits.masked_fill(off_diagonal_same, float("-inf"))
+    target = torch.arange(len(text), device=text.device)
+    return (F.cross_entropy(logits, target) + F.cross_entropy(logits.T, target)) / 2

@@ -1,0 +1,80 @@
+"""Text encoders: the paper's word embeddings + bidirectional LSTM, and a small trained head
+over frozen sentence embeddings of each hint (MiniLM), as later methods do with T5."""
+
+from __future__ import annotations
+
+import re
+
+import torch
+from torch import nn
+
+PAD, UNK = "<pad>", "<unk>"
+
+
+def tokenize(text: str) -> list[str]:
+    """Lower-case words and full stops: ``"The pose is on-top of a gray pole."`` ->
+    ``["the", "pose", "is", "on-top", "of", "a", "gray", "pole", "."]``."""
+    return re.findall(r"[a-z0-9]+(?:-[a-z0-9]+)*|\.", text.lower())
+
+
+def build_vocabulary(sentences: list[str]) -> list[str]:
+    """``[PAD, UNK, words...]``, words sorted, so the same hints give the same vocabulary."""
+    words = sorted({w for s in sentences for w in tokenize(s)})
+    return [PAD, UNK, *words]
+
+
+def encode_tokens(sentences: list[str], vocabulary: list[str], length: int = 16) -> torch.Tensor:
+    """(S, length) token ids; unknown words map to UNK, short hints are padded with PAD."""
+    index = {w: i for i, w in enumerate(vocabulary)}
+    out = torch.zeros(len(sentences), length, dtype=torch.long)
+    for i, s in enumerate(sentences):
+        ids = [index.get(w, 1) for w in tokenize(s)][:length]
+        out[i, : len(ids)] = torch.tensor(ids, dtype=torch.long)
+    return out
+
+
+class LSTMTextEncoder(nn.Module):
+    """The paper's text branch: each hint's words through a bidirectional LSTM, then the
+    hints of a description through a second bidirectional LSTM."""
+
+    def __init__(self, vocabulary_size: int, dim: int) -> None:
+        super().__init__()
+        self.embed = nn.Embedding(vocabulary_size, dim, padding_idx=0)
+        self.word_lstm = nn.LSTM(dim, dim, batch_first=True, bidirectional=True)
+        self.hint_lstm = nn.LSTM(2 * dim, dim, batch_first=True, bidirectional=True)
+        self.out = nn.Linear(2 * dim, dim)
+
+    def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """Inputs: ``tokens`` (B, H, L) word ids (0 = padding).
+        Returns: description (B, dim) and hints (B, H, dim)."""
+        tokens = batch["tokens"]
+        b, h, length = tokens.shape
+        words = self.embed(tokens.reshape(b * h, length))
+        lengths = (tokens.reshape(b * h, length) > 0).sum(-1).clamp(min=1).cpu()
+        packed = nn.utils.rnn.pack_padded_sequence(
+            words, lengths, batch_first=True, enforce_sorted=False
+        )
+        _, (state, _) = self.word_lstm(packed)
+        hint = torch.cat([state[0], state[1]], dim=-1).reshape(b, h, -1)
+        _, (state, _) = self.hint_lstm(hint)
+        description = self.out(torch.cat([state[0], state[1]], dim=-1))
+        return description, self.out(hint)
+
+
+class SentenceHintEncoder(nn.Module):
+    """A trained head over frozen per-hint sentence embeddings: a linear map, a transformer
+    over the hints of a description (no positional encoding: hint order carries nothing),
+    and max pooling."""
+
+    def __init__(self, sentence_dim: int, dim: int, layers: int = 2, heads: int = 4) -> None:
+        super().__init__()
+        self.inp = nn.Sequential(nn.Linear(sentence_dim, dim), nn.ReLU(), nn.Linear(dim, dim))
+        layer = nn.TransformerEncoderLayer(dim, heads, 2 * dim, dropout=0.0, batch_first=True)
+        self.transformer = nn.TransformerEncoder(layer, layers, enable_nested_tensor=False)
+        self.out = nn.Linear(dim, dim)
+
+    def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """Inputs: ``hint_embeddings`` (B, H, sentence_dim).
+        Returns: description (B, dim) and hints (B, H, dim)."""
+        hints = self.transformer(self.inp(batch["hint_embeddings"]))
+        return self.out(hints.max(dim=1).values), hints

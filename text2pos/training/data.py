@@ -1,0 +1,199 @@
+"""Training data from the prepared dataset and the caches: cells and descriptions of a split
+as tensors, padded batches, and the paper's augmentations.
+
+Padded layout of a batch of B cells (N = most instances of a cell in the batch):
+
+    features (B, N, F) | rgb (B, N, 3) | center (B, N, 3) | log_size (B, N, 3)
+    log_count (B, N)   | mask (B, N): True for real instances, False for padding
+
+Descriptions: ``tokens`` (B, H, L) word ids for the LSTM encoder, or ``hint_embeddings``
+(B, H, 384) cached sentence embeddings for the sentence encoder.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from text2pos.dataset.schema import Scene, read_splits
+from text2pos.errors import InputError
+from text2pos.models.text import encode_tokens
+from text2pos.training.features import scene_features, sentence_embeddings
+
+_SWAPS = {"x": {"east": "west", "west": "east"}, "y": {"north": "south", "south": "north"}}
+
+
+def flip_words(sentence: str, axis: str) -> str:
+    """The hint after mirroring the cell along ``axis`` ("x": east<->west, "y": north<->south)."""
+    swap = _SWAPS[axis]
+    return re.sub(r"\b(" + "|".join(swap) + r")\b", lambda m: swap[m.group(1)], sentence)
+
+
+@dataclass
+class SplitData:
+    """All cells and descriptions of a split.
+
+    Objects (M total): ``features`` (R, M, F) float16 for R rotations, ``rgb``, ``center``,
+    ``log_size`` (M, 3), ``log_count`` (M,). Cells (C): ``cell_offsets`` (C+1,) into the
+    objects, ``cell_scene`` (C,), ``cell_center_w`` (C, 2) world centre, ``cell_size`` (C,).
+    Descriptions (D): ``desc_cell`` (D,) ground-truth cell, ``desc_pose_w`` (D, 2),
+    ``desc_hints`` (D, H) sentences, plus the per-hint ground truth of queries.npz.
+    """
+
+    features: np.ndarray
+    rgb: np.ndarray
+    center: np.ndarray
+    log_size: np.ndarray
+    log_count: np.ndarray
+    class_index: np.ndarray
+    cell_offsets: np.ndarray
+    cell_scene: np.ndarray
+    cell_center_w: np.ndarray
+    cell_size: np.ndarray
+    desc_cell: np.ndarray
+    desc_pose_w: np.ndarray
+    desc_hints: np.ndarray
+    desc_hint_cell_object: np.ndarray
+    desc_offset_center: np.ndarray
+    desc_best_offset_center: np.ndarray
+    scenes: list[str]
+
+    @property
+    def num_cells(self) -> int:
+        return len(self.cell_offsets) - 1
+
+    @property
+    def num_descriptions(self) -> int:
+        return len(self.desc_cell)
+
+
+def load_split(data: Path, split: str, pointnet: Path, device: str = "cpu") -> SplitData:
+    scenes = read_splits(data)[split]
+    if not scenes:
+        raise InputError(f"{data}: the {split} split has no scenes")
+    parts: dict[str, list] = {}
+    cell_base, object_base = 0, 0
+    for s, name in enumerate(scenes):
+        objects = scene_features(data, name, pointnet, device)
+        scene = Scene(data, name)
+        q = scene.queries
+        boxes = scene.cells["box"]
+        pose_of = q["desc_pose"]
+        rows = {
+            "features": objects["features"],
+            "rgb": objects["rgb"],
+            "center": objects["center"],
+            "log_size": objects["log_size"],
+            "log_count": np.log(objects["num_points"].astype(np.float32)),
+            "class_index": objects["class_index"],
+            "cell_offsets": objects["cell_offsets"][1:] + object_base,
+            "cell_scene": np.full(len(boxes), s),
+            "cell_center_w": (boxes[:, :2] + boxes[:, 2:]) / 2,
+            "cell_size": boxes[:, 2] - boxes[:, 0],
+            "desc_cell": q["pose_cell"][pose_of] + cell_base,
+            "desc_pose_w": q["pose_xy"][pose_of],
+            "desc_hints": q["hint_text"],
+            "desc_hint_cell_object": q["hint_cell_object"],
+            "desc_offset_center": q["hint_offset_center"],
+            "desc_best_offset_center": q["hint_best_offset_center"],
+        }
+        for k, v in rows.items():
+            parts.setdefault(k, []).append(v)
+        cell_base += len(boxes)
+        object_base += len(objects["rgb"])
+    out = {k: np.concatenate(v, axis=1 if k == "features" else 0) for k, v in parts.items()}
+    out["cell_offsets"] = np.concatenate([[0], out["cell_offsets"]])
+    return SplitData(**out, scenes=scenes)
+
+
+class TextInputs:
+    """Turns hint sentences into the text encoder's inputs (tokens or cached embeddings)."""
+
+    def __init__(self, kind: str, vocabulary: list[str], cache: Path | None = None) -> None:
+        self.kind, self.vocabulary, self.cache = kind, vocabulary, cache
+        self.embeddings: dict[str, np.ndarray] = {}
+
+    def prepare(self, sentences: np.ndarray) -> None:
+        """Embed (once) every sentence and its flipped variants, for the sentence encoder."""
+        if self.kind != "sentence":
+            return
+        distinct = set(sentences.ravel().tolist())
+        for axis in ("x", "y"):
+            distinct |= {flip_words(s, axis) for s in list(distinct)}
+        self.embeddings.update(sentence_embeddings(sorted(distinct), self.cache))
+
+    def __call__(self, hints: list[list[str]]) -> dict[str, torch.Tensor]:
+        b, h = len(hints), len(hints[0])
+        flat = [s for row in hints for s in row]
+        if self.kind == "lstm":
+            return {"tokens": encode_tokens(flat, self.vocabulary).reshape(b, h, -1)}
+        missing = [s for s in flat if s not in self.embeddings]
+        if missing:
+            self.embeddings.update(sentence_embeddings(missing, self.cache))
+        vectors = np.stack([self.embeddings[s] for s in flat]).reshape(b, h, -1)
+        return {"hint_embeddings": torch.from_numpy(vectors)}
+
+
+def cell_batch(
+    split: SplitData,
+    cells: np.ndarray,
+    rotation: np.ndarray | None = None,
+    flip_x: np.ndarray | None = None,
+    flip_y: np.ndarray | None = None,
+    max_instances: int | None = None,
+) -> dict[str, torch.Tensor]:
+    """The padded batch of ``cells`` (see module docstring), optionally rotated (which
+    cached feature set per cell) and flipped (centres mirrored), cut to ``max_instances``."""
+    counts = np.diff(split.cell_offsets)[cells]
+    if max_instances is not None:
+        counts = np.minimum(counts, max_instances)
+    b, n = len(cells), max(int(counts.max(initial=1)), 1)
+    rows = np.zeros((b, n), np.int64)
+    mask = np.arange(n)[None] < counts[:, None]
+    rows[mask] = np.concatenate(
+        [np.arange(split.cell_offsets[c], split.cell_offsets[c] + k) for c, k in zip(cells, counts)]
+    )
+    r = np.zeros(b, np.int64) if rotation is None else rotation
+    features = split.features[r[:, None], rows].astype(np.float32)
+    center = split.center[rows].copy()
+    if flip_x is not None:
+        center[flip_x, :, 0] = 1.0 - center[flip_x, :, 0]
+    if flip_y is not None:
+        center[flip_y, :, 1] = 1.0 - center[flip_y, :, 1]
+    batch = {
+        "features": torch.from_numpy(features),
+        "rgb": torch.from_numpy(split.rgb[rows]),
+        "center": torch.from_numpy(center),
+        "log_size": torch.from_numpy(split.log_size[rows]),
+        "log_count": torch.from_numpy(split.log_count[rows]),
+        "mask": torch.from_numpy(mask),
+        "rows": torch.from_numpy(np.where(mask, rows, -1)),
+    }
+    return batch
+
+
+def description_hints(
+    split: SplitData,
+    descriptions: np.ndarray,
+    flip_x: np.ndarray | None = None,
+    flip_y: np.ndarray | None = None,
+    shuffle: np.random.Generator | None = None,
+) -> tuple[list[list[str]], np.ndarray]:
+    """The hint sentences of ``descriptions``, flipped and shuffled like their cells; also
+    the hint order used (D, H) (for the per-hint ground truth)."""
+    out, orders = [], []
+    h = split.desc_hints.shape[1]
+    for i, d in enumerate(descriptions):
+        order = shuffle.permutation(h) if shuffle is not None else np.arange(h)
+        row = [str(split.desc_hints[d, j]) for j in order]
+        if flip_x is not None and flip_x[i]:
+            row = [flip_words(s, "x") for s in row]
+        if flip_y is not None and flip_y[i]:
+            row = [flip_words(s, "y") for s in row]
+        out.append(row)
+        orders.append(order)
+    return out, np.asarray(orders)

@@ -1,0 +1,44 @@
+"""PyTorch's own multi-process training: the same command runs under
+``torchrun --nproc_per_node N``; gloo on CPU, nccl on CUDA. Without torchrun, one process."""
+
+from __future__ import annotations
+
+import os
+
+import torch
+import torch.distributed as dist
+
+
+def setup() -> tuple[int, int]:
+    """(rank, world size); initialises the process group when started by torchrun."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world > 1 and not dist.is_initialized():
+        backend = (
+            "nccl"
+            if torch.cuda.is_available() and os.environ.get("TEXT2POS_DEVICE") == "cuda"
+            else "gloo"
+        )
+        dist.init_process_group(backend)
+    return (dist.get_rank(), dist.get_world_size()) if dist.is_initialized() else (0, 1)
+
+
+def wrap(model: torch.nn.Module) -> torch.nn.Module:
+    if dist.is_initialized():
+        return torch.nn.parallel.DistributedDataParallel(model)
+    return model
+
+
+def shard(batches: list, rank: int, world: int) -> list:
+    """This rank's batches; every rank gets the same number, so all step together."""
+    per_rank = len(batches) // world if world > 1 else len(batches)
+    return batches[rank::world][:per_rank]
+
+
+def barrier() -> None:
+    if dist.is_initialized():
+        dist.barrier()
+
+
+def teardown() -> None:
+    if dist.is_initialized():
+        dist.destroy_process_group()
