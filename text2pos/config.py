@@ -242,6 +242,6 @@ COARSE_PRESETS: dict[str, CoarseConfig] = {
         ),
         loss="infonce",
         hard_negatives=0.5,
-        lr=5e-4,
+        lr=3e-4,
     ),
 }

@@ -8,6 +8,7 @@ ranking loss (margin 0.35) or symmetric InfoNCE with a temperature.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -43,7 +44,9 @@ class TransformerCellEncoder(nn.Module):
 
     def __init__(self, dim: int, layers: int = 2, heads: int = 4) -> None:
         super().__init__()
-        layer = nn.TransformerEncoderLayer(dim, heads, 2 * dim, dropout=0.0, batch_first=True)
+        layer = nn.TransformerEncoderLayer(
+            dim, heads, 2 * dim, dropout=0.0, batch_first=True, norm_first=True
+        )
         self.transformer = nn.TransformerEncoder(layer, layers, enable_nested_tensor=False)
         self.out = nn.Linear(dim, dim)
 
@@ -69,6 +72,12 @@ class CoarseModel(nn.Module):
             self.text = LSTMTextEncoder(vocabulary_size, conf.dim)
         else:
             self.text = SentenceHintEncoder(conf.sentence_dim, conf.dim, conf.layers)
+        # InfoNCE temperature, learned from 1.0 down to at most the configured one: a low
+        # fixed temperature from the first step collapses the embeddings of template text.
+        self.log_temperature = nn.Parameter(torch.zeros(()))
+
+    def temperature(self, lowest: float) -> torch.Tensor:
+        return self.log_temperature.clamp(min=float(np.log(lowest))).exp()
 
     def forward(
         self, text: dict[str, torch.Tensor], cells: dict[str, torch.Tensor]

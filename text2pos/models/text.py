@@ -68,13 +68,27 @@ class SentenceHintEncoder(nn.Module):
 
     def __init__(self, sentence_dim: int, dim: int, layers: int = 2, heads: int = 4) -> None:
         super().__init__()
+        # Template hints are close together in the sentence space; standardising the frozen
+        # embeddings (statistics of the training hints, set by ``set_statistics``) spreads
+        # them out so that the head can tell them apart from the first step.
+        self.register_buffer("mean", torch.zeros(sentence_dim))
+        self.register_buffer("std", torch.ones(sentence_dim))
         self.inp = nn.Sequential(nn.Linear(sentence_dim, dim), nn.ReLU(), nn.Linear(dim, dim))
-        layer = nn.TransformerEncoderLayer(dim, heads, 2 * dim, dropout=0.0, batch_first=True)
+        layer = nn.TransformerEncoderLayer(
+            dim, heads, 2 * dim, dropout=0.0, batch_first=True, norm_first=True
+        )
         self.transformer = nn.TransformerEncoder(layer, layers, enable_nested_tensor=False)
         self.out = nn.Linear(dim, dim)
 
     def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         """Inputs: ``hint_embeddings`` (B, H, sentence_dim).
         Returns: description (B, dim) and hints (B, H, dim)."""
-        hints = self.transformer(self.inp(batch["hint_embeddings"]))
+        standard = (batch["hint_embeddings"] - self.mean) / self.std
+        hints = self.transformer(self.inp(standard))
         return self.out(hints.max(dim=1).values), hints
+
+    @torch.no_grad()
+    def set_statistics(self, embeddings: torch.Tensor) -> None:
+        """Standardise with the mean and std (S, sentence_dim) of the training hints."""
+        self.mean.copy_(embeddings.mean(0))
+        self.std.copy_(embeddings.std(0).clamp(min=1e-4))

@@ -92,6 +92,11 @@ def main(conf: CoarseConfig, data: Path, pointnet: Path, out: Path) -> Path:
     distributed.barrier()
     text.prepare(np.concatenate([train.desc_hints.ravel(), val.desc_hints.ravel()]))
     model = CoarseModel(conf.model, len(vocabulary), train.features.shape[-1]).to(conf.device)
+    if conf.model.text_encoder == "sentence":
+        sentences = sorted(set(train.desc_hints.ravel().tolist()))
+        model.text.set_statistics(
+            torch.from_numpy(np.stack([text.embeddings[s] for s in sentences]))
+        )
     trained = distributed.wrap(model)
     optimizer = torch.optim.Adam(model.parameters(), lr=conf.lr)
     rotations = train.features.shape[0]
@@ -126,7 +131,7 @@ def main(conf: CoarseConfig, data: Path, pointnet: Path, out: Path) -> Path:
             if conf.loss == "ranking":
                 loss = ranking_loss(text_emb, cell_emb, same, conf.margin)
             else:
-                loss = info_nce_loss(text_emb, cell_emb, same, conf.temperature)
+                loss = info_nce_loss(text_emb, cell_emb, same, model.temperature(conf.temperature))
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
