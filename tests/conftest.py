@@ -26,6 +26,18 @@ def tiny_data(tiny_city, tmp_path_factory) -> Path:
     return prepare.main(TINY_PREPARE, tiny_city, tmp_path_factory.mktemp("data") / "data")
 
 
+TINY_PRETRAIN = config.replace(
+    config.PRETRAIN_PRESETS["paper"], epochs=3, max_objects=1200, batch_size=32, rotations=2
+)
+
+
+@pytest.fixture(scope="session")
+def tiny_pointnet(tiny_data, tmp_path_factory) -> Path:
+    from text2pos.training import pretrain
+
+    return pretrain.main(TINY_PRETRAIN, tiny_data, tmp_path_factory.mktemp("run"))
+
+
 def vertices(xyz, semantic, instance, rgb=None) -> np.ndarray:
     """A KITTI-360 vertex array from columns."""
     xyz = np.asarray(xyz, dtype=np.float32).reshape(-1, 3)

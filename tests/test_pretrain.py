@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 import torch
 
+from tests.conftest import TINY_PRETRAIN
 from text2pos import config
 from text2pos.errors import InputError
 from text2pos.labels import CLASS_NAMES
@@ -9,10 +10,6 @@ from text2pos.models.pointnet2 import ObjectClassifier, PointNet2
 from text2pos.training import pretrain
 from text2pos.training.checkpoint import load_checkpoint, save_checkpoint
 from text2pos.training.objects import normalize_object
-
-TINY_PRETRAIN = config.replace(
-    config.PRETRAIN_PRESETS["paper"], epochs=3, max_objects=1200, batch_size=32
-)
 
 
 def test_pointnet_shapes():
@@ -42,8 +39,8 @@ def test_rotate_z():
 
 
 @pytest.fixture(scope="module")
-def pointnet_run(tiny_data, tmp_path_factory):
-    return pretrain.main(TINY_PRETRAIN, tiny_data, tmp_path_factory.mktemp("run"))
+def pointnet_run(tiny_pointnet):
+    return tiny_pointnet
 
 
 def test_pretraining_learns(pointnet_run):

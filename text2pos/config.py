@@ -236,10 +236,11 @@ class CoarseConfig:
 
 COARSE_PRESETS: dict[str, CoarseConfig] = {
     "paper": CoarseConfig(),
+    # Frozen MiniLM hints + InfoNCE + hard negatives + size embeddings. The transformer cell
+    # encoder is available (cell_encoder="transformer") but fitted slower than EdgeConv with
+    # the sentence head in our tests; the full-data comparison decides the final choice.
     "best": CoarseConfig(
-        model=CoarseModelConfig(
-            cell_encoder="transformer", text_encoder="sentence", size_embedding=True
-        ),
+        model=CoarseModelConfig(text_encoder="sentence", size_embedding=True),
         loss="infonce",
         hard_negatives=0.5,
         lr=3e-4,

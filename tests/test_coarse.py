@@ -1,0 +1,165 @@
+import numpy as np
+import pytest
+import torch
+
+from text2pos import config
+from text2pos.models.coarse import (
+    CoarseModel,
+    EdgeConvCellEncoder,
+    TransformerCellEncoder,
+    info_nce_loss,
+    ranking_loss,
+)
+from text2pos.models.text import (
+    LSTMTextEncoder,
+    SentenceHintEncoder,
+    build_vocabulary,
+    encode_tokens,
+    tokenize,
+)
+from text2pos.training import coarse
+from text2pos.training.data import flip_words
+
+
+@pytest.mark.parametrize("encoder", [EdgeConvCellEncoder(16, k=3), TransformerCellEncoder(16)])
+def test_cell_encoders_ignore_order_and_padding(encoder):
+    torch.manual_seed(0)
+    encoder.eval()
+    x = torch.randn(2, 7, 16)
+    mask = torch.tensor([[True] * 7, [True] * 4 + [False] * 3])
+    out = encoder(x, mask)
+    assert out.shape == (2, 16)
+    perm = torch.tensor([3, 0, 6, 2, 5, 1, 4])
+    perm_mask = torch.tensor([[True] * 7, [True] * 4 + [False] * 3])
+    x_perm = x.clone()
+    x_perm[0] = x[0, perm]
+    x_perm[1, :4] = x[1, torch.tensor([2, 0, 3, 1])]
+    torch.testing.assert_close(encoder(x_perm, perm_mask), out, atol=1e-5, rtol=1e-5)
+    garbage = x.clone()
+    garbage[1, 4:] = 100.0  # padded rows must not matter
+    torch.testing.assert_close(encoder(garbage, mask), out, atol=1e-5, rtol=1e-5)
+
+
+def test_text_encoders():
+    vocab = build_vocabulary(
+        ["The pose is west of a gray pole.", "The pose is on-top of a black box."]
+    )
+    assert vocab[:2] == ["<pad>", "<unk>"] and "on-top" in vocab and "." in vocab
+    assert tokenize("The pose is on-top of a gray-green terrain.")[3:] == [
+        "on-top",
+        "of",
+        "a",
+        "gray-green",
+        "terrain",
+        ".",
+    ]
+    tokens = encode_tokens(["The pose is east of a purple lamp."], vocab)
+    assert (tokens[0, :9] > 0).all() and (tokens[0, 9:] == 0).all()
+    assert tokens[0, 3].item() == 1 and tokens[0, 6].item() == 1  # unknown words
+    lstm = LSTMTextEncoder(len(vocab), 16)
+    d, h = lstm(
+        {"tokens": encode_tokens(["The pose is west of a gray pole."] * 6, vocab).reshape(1, 6, -1)}
+    )
+    assert d.shape == (1, 16) and h.shape == (1, 6, 16)
+    head = SentenceHintEncoder(384, 16).eval()
+    x = torch.randn(2, 6, 384)
+    out, _ = head({"hint_embeddings": x})
+    shuffled, _ = head({"hint_embeddings": x[:, torch.randperm(6)]})
+    torch.testing.assert_close(out, shuffled, atol=1e-5, rtol=1e-5)  # hint order carries nothing
+
+
+def test_ranking_loss_hand_cases():
+    eye = torch.eye(4)
+    none_same = torch.eye(4, dtype=torch.bool)
+    # perfectly separated orthonormal pairs: every negative is 1 below the positive
+    assert ranking_loss(eye, eye, none_same, 0.35).item() == 0.0
+    # all embeddings equal: every one of the 2 * 4 * 3 terms costs the margin
+    ones = torch.ones(4, 1)
+    assert ranking_loss(ones, ones, none_same, 0.35).item() == pytest.approx(2 * 4 * 3 * 0.35 / 4)
+    # pairs of the same cell are not negatives
+    all_same = torch.ones(4, 4, dtype=torch.bool)
+    assert ranking_loss(ones, ones, all_same, 0.35).item() == 0.0
+
+
+def test_info_nce_hand_cases():
+    none_same = torch.eye(4, dtype=torch.bool)
+    ones = torch.ones(4, 1)
+    assert info_nce_loss(ones, ones, none_same, 0.1).item() == pytest.approx(np.log(4), rel=1e-6)
+    eye = torch.eye(4)
+    expected = -np.log(np.exp(10) / (np.exp(10) + 3))
+    assert info_nce_loss(eye, eye, none_same, 0.1).item() == pytest.approx(expected, rel=1e-3)
+
+
+def test_flip_rewrites_direction_words():
+    assert flip_words("The pose is east of a gray pole.", "x") == "The pose is west of a gray pole."
+    assert flip_words("The pose is west of a gray pole.", "x") == "The pose is east of a gray pole."
+    assert (
+        flip_words("The pose is north of a gray pole.", "x") == "The pose is north of a gray pole."
+    )
+    assert (
+        flip_words("The pose is north of a gray pole.", "y") == "The pose is south of a gray pole."
+    )
+    assert (
+        flip_words("The pose is on-top of a gray-green terrain.", "y")
+        == "The pose is on-top of a gray-green terrain."
+    )
+
+
+def overfit(model_conf, loss, steps, tiny_data, tiny_pointnet, tmp_path):
+    from text2pos.training.data import TextInputs, cell_batch, description_hints, load_split
+
+    split = load_split(tiny_data, "train", tiny_pointnet)
+    vocab = build_vocabulary(sorted(set(split.desc_hints.ravel().tolist())))
+    text = TextInputs(model_conf.text_encoder, vocab, tmp_path / "sentences.npz")
+    text.prepare(split.desc_hints)
+    torch.manual_seed(0)
+    model = CoarseModel(model_conf, len(vocab), split.features.shape[-1])
+    if model_conf.text_encoder == "sentence":
+        keys = sorted(set(split.desc_hints.ravel().tolist()))
+        model.text.set_statistics(torch.from_numpy(np.stack([text.embeddings[k] for k in keys])))
+    optimizer = torch.optim.Adam(model.parameters(), lr=3e-4 if loss == "infonce" else 1e-3)
+    # one description per cell, so that retrieval has one right answer
+    _, first = np.unique(split.desc_cell, return_index=True)
+    descriptions = first[:24]
+    cells = split.desc_cell[descriptions]
+    same = torch.from_numpy(cells[:, None] == cells[None])
+    hints, _ = description_hints(split, descriptions)
+    for _ in range(steps):
+        t, c = model(text(hints), cell_batch(split, cells))
+        value = (
+            ranking_loss(t, c, same, 0.35)
+            if loss == "ranking"
+            else info_nce_loss(t, c, same, model.temperature(0.1))
+        )
+        optimizer.zero_grad()
+        value.backward()
+        optimizer.step()
+    model.eval()
+    with torch.no_grad():
+        t, c = model(text(hints), cell_batch(split, cells))
+    return ((t @ c.T).argmax(1) == torch.arange(len(cells))).float().mean().item()
+
+
+@pytest.mark.parametrize(
+    "model_conf, loss",
+    [
+        (config.CoarseModelConfig(), "ranking"),
+        (config.COARSE_PRESETS["best"].model, "infonce"),
+    ],
+)
+def test_overfits_tiny_set(model_conf, loss, tiny_data, tiny_pointnet, tmp_path):
+    assert overfit(model_conf, loss, 200, tiny_data, tiny_pointnet, tmp_path) >= 0.9
+
+
+@pytest.mark.parametrize("preset", ["paper", "best"])
+def test_presets_train_end_to_end(preset, tiny_data, tiny_pointnet, tmp_path):
+    conf = config.replace(config.COARSE_PRESETS[preset], epochs=2)
+    path = coarse.main(conf, tiny_data, tiny_pointnet, tmp_path / "run")
+    payload = torch.load(path, weights_only=True)
+    assert payload["kind"] == "coarse" and payload["config"] == config.to_dict(conf)
+    assert set(payload["metrics"]["val_recall"]) == {"1", "5", "10"}
+    assert (tmp_path / "run" / "coarse_config.json").is_file()
+    model = CoarseModel(
+        conf.model, len(payload["extra"]["vocabulary"]), payload["extra"]["feature_dim"]
+    )
+    model.load_state_dict(payload["state_dict"])
