@@ -163,3 +163,43 @@ def test_presets_train_end_to_end(preset, tiny_data, tiny_pointnet, tmp_path):
         conf.model, len(payload["extra"]["vocabulary"]), payload["extra"]["feature_dim"]
     )
     model.load_state_dict(payload["state_dict"])
+
+
+def test_torchrun_two_processes(tiny_data, tiny_pointnet, tmp_path):
+    """The same command under torchrun with 2 CPU processes (gloo): ranks end with identical
+    weights and the loss falls."""
+    import os
+    import subprocess
+    import sys
+
+    out = tmp_path / "ddp"
+    command = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--nproc_per_node",
+        "2",
+        "--master_port",
+        "29517",
+        "-m",
+        "text2pos.cli",
+        "train",
+        "coarse",
+        "--data",
+        str(tiny_data),
+        "--out",
+        str(out),
+        "--pointnet",
+        str(tiny_pointnet),
+        "--preset",
+        "paper",
+        "--epochs",
+        "3",
+    ]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    result = subprocess.run(command, capture_output=True, text=True, env=env, timeout=600)
+    assert result.returncode == 0, result.stderr[-2000:]
+    metrics = torch.load(out / "coarse.pt", weights_only=True)["metrics"]
+    assert metrics["world_size"] == 2 and metrics["ranks_identical"]
+    losses = [h["loss"] for h in metrics["history"]]
+    assert losses[-1] < losses[0]

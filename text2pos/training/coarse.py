@@ -97,8 +97,9 @@ def main(conf: CoarseConfig, data: Path, pointnet: Path, out: Path) -> Path:
         model.text.set_statistics(
             torch.from_numpy(np.stack([text.embeddings[s] for s in sentences]))
         )
+    model.log_temperature.requires_grad_(conf.loss == "infonce")  # DDP: no unused parameters
     trained = distributed.wrap(model)
-    optimizer = torch.optim.Adam(model.parameters(), lr=conf.lr)
+    optimizer = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=conf.lr)
     rotations = train.features.shape[0]
     best, best_state, history = -1.0, None, []
     start = time.perf_counter()
@@ -150,6 +151,8 @@ def main(conf: CoarseConfig, data: Path, pointnet: Path, out: Path) -> Path:
             best, best_recall = score, recall
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
     metrics = {
+        "world_size": world,
+        "ranks_identical": distributed.same_weights(model),
         "val_recall": best_recall,
         "history": history,
         "train_seconds": time.perf_counter() - start,

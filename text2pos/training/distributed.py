@@ -42,3 +42,16 @@ def barrier() -> None:
 def teardown() -> None:
     if dist.is_initialized():
         dist.destroy_process_group()
+
+
+def same_weights(model: torch.nn.Module) -> bool:
+    """Whether every rank holds the same parameters (DDP keeps them so; this checks it)."""
+    if not dist.is_initialized():
+        return True
+    flat = torch.cat([p.detach().reshape(-1).double() for p in model.parameters()])
+    checksum = torch.stack(
+        [flat.sum(), (flat * torch.arange(len(flat), dtype=torch.float64)).sum()]
+    )
+    gathered = [torch.zeros_like(checksum) for _ in range(dist.get_world_size())]
+    dist.all_gather(gathered, checksum)
+    return all(torch.equal(g, gathered[0]) for g in gathered)
