@@ -1,0 +1,184 @@
+"""Fine localization (Text2Pos Sec. 4.2): the position inside a retrieved cell.
+
+Paper's model (``HintMatcher``), after SuperGlue (Sarlin et al., CVPR 2020):
+1. hints and the cell's instances are embedded (text and instance encoders);
+2. blocks of self-attention (within hints, within instances) and cross-attention (between
+   them) exchange context;
+3. scores <hint, instance> / sqrt(D), plus a learned dustbin score, go through log-space
+   Sinkhorn optimal transport, giving a partial assignment;
+4. a hint is matched to its best instance if that assignment exceeds a threshold (0.2);
+5. a 3-layer MLP regresses, from each hint's descriptor, the translation from its instance
+   centre to the position; the position is the mean over matched hints of centre + translation.
+
+Matching-free model (``HintRegressor``), after Text2Loc: hints cross-attend to the
+instances and an MLP regresses the position directly.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from text2pos.models.pointnet2 import mlp
+
+NEG = -1e9  # a finite -inf, so that masked rows and columns give no NaN
+
+
+def log_sinkhorn(
+    scores: torch.Tensor,
+    dustbin: torch.Tensor,
+    hint_mask: torch.Tensor,
+    object_mask: torch.Tensor,
+    iterations: int = 50,
+) -> torch.Tensor:
+    """Log-space Sinkhorn with a dustbin row and column (SuperGlue's optimal transport).
+
+    Args:
+        scores: (B, M, N) hint-to-instance scores.
+        dustbin: () score of matching to the dustbin.
+        hint_mask: (B, M), object_mask: (B, N): True for real hints / instances.
+    Returns:
+        (B, M+1, N+1) log assignment: each real hint's row (dustbin column included) and
+        each real instance's column (dustbin row included) sum to 1; the dustbin row sums
+        to n and the dustbin column to m (m, n: the real counts). Padded rows and columns
+        carry no mass.
+    """
+    b, m_max, n_max = scores.shape
+    m = hint_mask.sum(-1).to(scores.dtype)
+    n = object_mask.sum(-1).to(scores.dtype)
+    couplings = torch.full((b, m_max + 1, n_max + 1), 0.0, dtype=scores.dtype, device=scores.device)
+    couplings[:, :m_max, :n_max] = scores
+    couplings[:, :m_max, n_max] = dustbin
+    couplings[:, m_max, :n_max] = dustbin
+    couplings[:, m_max, n_max] = dustbin
+    rows = torch.cat([hint_mask, torch.ones_like(hint_mask[:, :1])], 1)
+    cols = torch.cat([object_mask, torch.ones_like(object_mask[:, :1])], 1)
+    valid = rows[:, :, None] & cols[:, None, :]
+    couplings = couplings.masked_fill(~valid, NEG)
+    norm = -(m + n).log()
+    log_mu = torch.where(rows, norm[:, None], torch.full_like(rows, NEG, dtype=scores.dtype))
+    log_mu[:, m_max] = n.log() + norm
+    log_nu = torch.where(cols, norm[:, None], torch.full_like(cols, NEG, dtype=scores.dtype))
+    log_nu[:, n_max] = m.log() + norm
+    u = torch.zeros_like(log_mu)
+    v = torch.zeros_like(log_nu)
+    for _ in range(iterations):
+        u = log_mu - torch.logsumexp(couplings + v[:, None, :], dim=2)
+        v = log_nu - torch.logsumexp(couplings + u[:, :, None], dim=1)
+    return couplings + u[:, :, None] + v[:, None, :] - norm[:, None, None]
+
+
+class AttentionBlock(nn.Module):
+    """Self-attention within each set, then cross-attention between the sets (pre-norm)."""
+
+    def __init__(self, dim: int, heads: int = 4) -> None:
+        super().__init__()
+        self.self_hint = nn.MultiheadAttention(dim, heads, batch_first=True)
+        self.self_object = nn.MultiheadAttention(dim, heads, batch_first=True)
+        self.cross_hint = nn.MultiheadAttention(dim, heads, batch_first=True)
+        self.cross_object = nn.MultiheadAttention(dim, heads, batch_first=True)
+        self.norms = nn.ModuleList([nn.LayerNorm(dim) for _ in range(4)])
+
+    def forward(self, hints, objects, hint_mask, object_mask):
+        h, o = self.norms[0](hints), self.norms[1](objects)
+        hints = hints + self.self_hint(h, h, h, key_padding_mask=~hint_mask)[0]
+        objects = objects + self.self_object(o, o, o, key_padding_mask=~object_mask)[0]
+        h, o = self.norms[2](hints), self.norms[3](objects)
+        hints = hints + self.cross_hint(h, o, o, key_padding_mask=~object_mask)[0]
+        objects = objects + self.cross_object(o, h, h, key_padding_mask=~hint_mask)[0]
+        return hints, objects
+
+
+class HintMatcher(nn.Module):
+    """The paper's fine model: attention, optimal-transport matching, translation regressor."""
+
+    def __init__(
+        self, dim: int, blocks: int = 2, sinkhorn_iterations: int = 50, threshold: float = 0.2
+    ) -> None:
+        super().__init__()
+        self.blocks = nn.ModuleList([AttentionBlock(dim) for _ in range(blocks)])
+        self.dustbin = nn.Parameter(torch.tensor(1.0))
+        self.translation = mlp([dim, dim, dim, 2], last_activation=False)
+        self.iterations, self.threshold, self.dim = sinkhorn_iterations, threshold, dim
+
+    def forward(self, data: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Inputs:
+            ``hints`` (B, M, D) hint embeddings; ``hint_mask`` (B, M);
+            ``objects`` (B, N, D) instance embeddings; ``object_mask`` (B, N);
+            ``centers`` (B, N, 2) instance centres in the cell frame ([0, 1]).
+        Returns:
+            ``log_assignment`` (B, M+1, N+1); ``matches`` (B, M) instance index per hint or
+            -1; ``confidence`` (B, M); ``translation`` (B, M, 2) centre-to-position per hint;
+            ``position`` (B, 2) in the cell frame (the cell centre when nothing matched).
+        """
+        hints, objects = data["hints"], data["objects"]
+        for block in self.blocks:
+            hints, objects = block(hints, objects, data["hint_mask"], data["object_mask"])
+        scores = torch.einsum("bmd,bnd->bmn", hints, objects) / self.dim**0.5
+        log_assignment = log_sinkhorn(
+            scores, self.dustbin, data["hint_mask"], data["object_mask"], self.iterations
+        )
+        probability = log_assignment[:, :-1, :-1].exp()
+        confidence, best = probability.max(dim=-1)
+        matched = (confidence > self.threshold) & data["hint_mask"]
+        matches = torch.where(matched, best, torch.full_like(best, -1))
+        translation = self.translation(data["hints"])
+        centers = torch.gather(data["centers"], 1, best[..., None].expand(-1, -1, 2))
+        estimates = (centers + translation) * matched[..., None]
+        count = matched.sum(-1, keepdim=True)
+        position = torch.where(
+            count > 0, estimates.sum(1) / count.clamp(min=1), torch.full_like(estimates[:, 0], 0.5)
+        )
+        return {
+            "log_assignment": log_assignment,
+            "matches": matches,
+            "confidence": confidence,
+            "translation": translation,
+            "position": position,
+        }
+
+
+def matching_loss(
+    log_assignment: torch.Tensor,
+    gt_matches: torch.Tensor,
+    hint_mask: torch.Tensor,
+    object_mask: torch.Tensor,
+) -> torch.Tensor:
+    """SuperGlue's loss: the negative log assignment at the ground truth: each real hint at
+    its instance or the dustbin (``gt_matches`` (B, M), -1: unmatched), each real instance
+    no hint points to at the dustbin row. Averaged over the terms."""
+    b, m1, n1 = log_assignment.shape
+    m, n = m1 - 1, n1 - 1
+    target = torch.where(gt_matches >= 0, gt_matches, torch.full_like(gt_matches, n))
+    hint_terms = torch.gather(log_assignment[:, :m], 2, target[..., None])[..., 0]
+    hint_loss = -(hint_terms * hint_mask).sum()
+    claimed = torch.zeros(b, n + 1, dtype=torch.bool, device=gt_matches.device)
+    claimed.scatter_(1, target, hint_mask)
+    free_objects = object_mask & ~claimed[:, :n]
+    object_loss = -(log_assignment[:, m, :n] * free_objects).sum()
+    return (hint_loss + object_loss) / (hint_mask.sum() + free_objects.sum()).clamp(min=1)
+
+
+class HintRegressor(nn.Module):
+    """Matching-free fine model: hints cross-attend to the instances; max pooling; an MLP
+    regresses the position."""
+
+    def __init__(self, dim: int, layers: int = 2, heads: int = 4) -> None:
+        super().__init__()
+        layer = nn.TransformerDecoderLayer(
+            dim, heads, 2 * dim, dropout=0.0, batch_first=True, norm_first=True
+        )
+        self.decoder = nn.TransformerDecoder(layer, layers, norm=nn.LayerNorm(dim))
+        self.head = mlp([dim, dim, dim, 2], last_activation=False)
+
+    def forward(self, data: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Inputs as ``HintMatcher`` (``centers`` unused: the instance embeddings carry them).
+        Returns ``position`` (B, 2) in the cell frame."""
+        h = self.decoder(
+            data["hints"],
+            data["objects"],
+            tgt_key_padding_mask=~data["hint_mask"],
+            memory_key_padding_mask=~data["object_mask"],
+        )
+        h = h.masked_fill(~data["hint_mask"][..., None], float("-inf")).max(dim=1).values
+        return {"position": self.head(h) + 0.5}
