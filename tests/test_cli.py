@@ -5,7 +5,15 @@ import pytest
 
 from text2pos.cli import build_parser, main
 
-COMMANDS = ["synth", "prepare", "plot-map", "export-kitti360pose", "import-kitti360pose", "demo"]
+COMMANDS = [
+    "synth",
+    "prepare",
+    "plot-map",
+    "export-kitti360pose",
+    "import-kitti360pose",
+    "train",
+    "demo",
+]
 
 
 def test_every_command_has_help(capsys):

@@ -91,3 +91,67 @@ def test_regressor_outputs_and_padding():
     padded["objects"][1, 7:] = 50.0
     padded["hints"][1, 5:] = 50.0
     torch.testing.assert_close(model(padded)["position"], out, atol=1e-4, rtol=1e-4)
+
+
+def overfit_fine(kind, tiny_data, tiny_pointnet, steps=200):
+    import numpy as np
+
+    from text2pos import config
+    from text2pos.models.fine import FineModel
+    from text2pos.models.text import build_vocabulary
+    from text2pos.training.data import TextInputs, description_hints, load_split, object_batch
+    from text2pos.training.fine import fine_loss, fine_samples
+
+    split = load_split(tiny_data, "train", tiny_pointnet)
+    vocab = build_vocabulary(sorted(set(split.desc_hints.ravel().tolist())))
+    text = TextInputs("lstm", vocab)
+    torch.manual_seed(0)
+    model = FineModel(config.FineModelConfig(kind=kind), len(vocab), split.features.shape[-1])
+    optimizer = torch.optim.Adam(model.parameters(), lr=1e-3)
+    d = np.arange(24)
+    rows, matches, pose = fine_samples(split, d, 16, None)
+    hints, _ = description_hints(split, d)
+    cells = object_batch(split, rows)
+    offsets = torch.from_numpy(split.desc_best_offset_center[d])
+    for _ in range(steps):
+        loss = fine_loss(
+            kind, model(text(hints), cells), matches, pose, offsets, cells["mask"], 1.0
+        )
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    model.eval()
+    with torch.no_grad():
+        out = model(text(hints), cells)
+    centre_error = ((pose - 0.5).norm(dim=-1) * 30).mean().item()
+    error = ((out["position"] - pose).norm(dim=-1) * 30).mean().item()
+    accuracy = (out["matches"] == matches).float().mean().item() if "matches" in out else None
+    return error, centre_error, accuracy
+
+
+def test_matcher_overfits_tiny_set(tiny_data, tiny_pointnet):
+    error, centre_error, accuracy = overfit_fine("matcher", tiny_data, tiny_pointnet)
+    assert accuracy >= 0.95  # near-perfect hint-to-instance matching (dustbin included)
+    assert error < 0.6 * centre_error
+
+
+def test_regressor_overfits_tiny_set(tiny_data, tiny_pointnet):
+    error, centre_error, _ = overfit_fine("regressor", tiny_data, tiny_pointnet)
+    assert error < 1.0 and error < 0.3 * centre_error
+
+
+@pytest.mark.parametrize("preset", ["paper", "best"])
+def test_fine_presets_train_end_to_end(preset, tiny_data, tiny_pointnet, tmp_path):
+    from text2pos import config
+    from text2pos.models.fine import FineModel
+    from text2pos.training import fine
+
+    conf = config.replace(config.FINE_PRESETS[preset], epochs=1)
+    path = fine.main(conf, tiny_data, tiny_pointnet, tmp_path / "run")
+    payload = torch.load(path, weights_only=True)
+    assert payload["kind"] == "fine" and payload["config"] == config.to_dict(conf)
+    assert payload["metrics"]["val"]["mean_error_m"] > 0
+    model = FineModel(
+        conf.model, len(payload["extra"]["vocabulary"]), payload["extra"]["feature_dim"]
+    )
+    model.load_state_dict(payload["state_dict"])

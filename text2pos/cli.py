@@ -111,7 +111,12 @@ def _train(args: argparse.Namespace) -> None:
         conf = config_module.replace(config_module.COARSE_PRESETS[args.preset], **_overrides(args))
         path = coarse.main(conf, Path(args.data), Path(args.pointnet), Path(args.out))
     else:
-        raise InputError(f"train {args.stage}: not implemented yet")
+        from text2pos.training import fine
+
+        if not args.pointnet:
+            raise InputError("train fine: give --pointnet RUN/pointnet.pt")
+        conf = config_module.replace(config_module.FINE_PRESETS[args.preset], **_overrides(args))
+        path = fine.main(conf, Path(args.data), Path(args.pointnet), Path(args.out))
     print(f"wrote {path}")
 
 

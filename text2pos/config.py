@@ -246,3 +246,44 @@ COARSE_PRESETS: dict[str, CoarseConfig] = {
         lr=3e-4,
     ),
 }
+
+
+@dataclass(frozen=True)
+class FineModelConfig:
+    dim: int = 128
+    kind: str = "matcher"  # matcher (paper: attention + optimal transport) | regressor
+    text_encoder: str = "lstm"  # lstm | sentence
+    blocks: int = 2
+    sinkhorn_iterations: int = 50
+    threshold: float = 0.2
+    max_instances: int = 16  # the cell's instances are cut or padded to this many
+    size_embedding: bool = False
+    sentence_dim: int = 384
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("matcher", "regressor"):
+            raise ConfigError(f"kind: {self.kind!r} is not matcher or regressor")
+        if self.text_encoder not in ("lstm", "sentence"):
+            raise ConfigError(f"text_encoder: {self.text_encoder!r} is not lstm or sentence")
+
+
+@dataclass(frozen=True)
+class FineConfig:
+    """Position refinement training (paper: Adam, batch 32, lr 3e-4, 16 epochs)."""
+
+    model: FineModelConfig = FineModelConfig()
+    epochs: int = 16
+    batch_size: int = 32
+    lr: float = 3e-4
+    offset_weight: float = 1.0  # weight of the translation MSE next to the matching loss
+    augment: bool = True  # instance rotation (the paper uses no description augmentation here)
+    seed: int = 0
+    device: str = "cpu"
+
+
+FINE_PRESETS: dict[str, FineConfig] = {
+    "paper": FineConfig(),
+    "best": FineConfig(
+        model=FineModelConfig(kind="regressor", text_encoder="sentence", size_embedding=True)
+    ),
+}

@@ -182,3 +182,38 @@ class HintRegressor(nn.Module):
         )
         h = h.masked_fill(~data["hint_mask"][..., None], float("-inf")).max(dim=1).values
         return {"position": self.head(h) + 0.5}
+
+
+class FineModel(nn.Module):
+    """Instance and text encoders with the matcher or the regressor on top."""
+
+    def __init__(self, conf, vocabulary_size: int, feature_dim: int) -> None:
+        from text2pos.models.instance import InstanceEncoder
+        from text2pos.models.text import LSTMTextEncoder, SentenceHintEncoder
+
+        super().__init__()
+        self.conf = conf
+        self.instances = InstanceEncoder(feature_dim, conf.dim, with_size=conf.size_embedding)
+        if conf.text_encoder == "lstm":
+            self.text = LSTMTextEncoder(vocabulary_size, conf.dim)
+        else:
+            self.text = SentenceHintEncoder(conf.sentence_dim, conf.dim)
+        if conf.kind == "matcher":
+            self.head = HintMatcher(conf.dim, conf.blocks, conf.sinkhorn_iterations, conf.threshold)
+        else:
+            self.head = HintRegressor(conf.dim, conf.blocks)
+
+    def forward(
+        self, text: dict[str, torch.Tensor], cells: dict[str, torch.Tensor]
+    ) -> dict[str, torch.Tensor]:
+        """``text``: the text encoder's inputs for B descriptions of H hints; ``cells``: a
+        padded batch of their cells (``training.data`` layout). Returns the head's outputs."""
+        hints = self.text(text)[1]
+        data = {
+            "hints": hints,
+            "hint_mask": torch.ones(hints.shape[:2], dtype=torch.bool, device=hints.device),
+            "objects": self.instances(cells),
+            "object_mask": cells["mask"],
+            "centers": cells["center"][..., :2],
+        }
+        return self.head(data)

@@ -144,36 +144,42 @@ def cell_batch(
     rotation: np.ndarray | None = None,
     flip_x: np.ndarray | None = None,
     flip_y: np.ndarray | None = None,
-    max_instances: int | None = None,
 ) -> dict[str, torch.Tensor]:
-    """The padded batch of ``cells`` (see module docstring), optionally rotated (which
-    cached feature set per cell) and flipped (centres mirrored), cut to ``max_instances``."""
-    counts = np.diff(split.cell_offsets)[cells]
-    if max_instances is not None:
-        counts = np.minimum(counts, max_instances)
-    b, n = len(cells), max(int(counts.max(initial=1)), 1)
-    rows = np.zeros((b, n), np.int64)
+    """The padded batch of ``cells`` with all their instances (see module docstring),
+    optionally rotated (which cached feature set per cell) and flipped (centres mirrored)."""
+    rows = [np.arange(split.cell_offsets[c], split.cell_offsets[c + 1]) for c in cells]
+    return object_batch(split, rows, rotation, flip_x, flip_y)
+
+
+def object_batch(
+    split: SplitData,
+    rows: list[np.ndarray],
+    rotation: np.ndarray | None = None,
+    flip_x: np.ndarray | None = None,
+    flip_y: np.ndarray | None = None,
+) -> dict[str, torch.Tensor]:
+    """A padded batch whose b-th cell holds the object rows ``rows[b]``, in that order."""
+    counts = np.array([len(r) for r in rows])
+    b, n = len(rows), max(int(counts.max(initial=1)), 1)
+    index = np.zeros((b, n), np.int64)
     mask = np.arange(n)[None] < counts[:, None]
-    rows[mask] = np.concatenate(
-        [np.arange(split.cell_offsets[c], split.cell_offsets[c] + k) for c, k in zip(cells, counts)]
-    )
+    if counts.sum():
+        index[mask] = np.concatenate(rows)
     r = np.zeros(b, np.int64) if rotation is None else rotation
-    features = split.features[r[:, None], rows].astype(np.float32)
-    center = split.center[rows].copy()
+    features = split.features[r[:, None], index].astype(np.float32)
+    center = split.center[index].copy()
     if flip_x is not None:
         center[flip_x, :, 0] = 1.0 - center[flip_x, :, 0]
     if flip_y is not None:
         center[flip_y, :, 1] = 1.0 - center[flip_y, :, 1]
-    batch = {
+    return {
         "features": torch.from_numpy(features),
-        "rgb": torch.from_numpy(split.rgb[rows]),
+        "rgb": torch.from_numpy(split.rgb[index]),
         "center": torch.from_numpy(center),
-        "log_size": torch.from_numpy(split.log_size[rows]),
-        "log_count": torch.from_numpy(split.log_count[rows]),
+        "log_size": torch.from_numpy(split.log_size[index]),
+        "log_count": torch.from_numpy(split.log_count[index]),
         "mask": torch.from_numpy(mask),
-        "rows": torch.from_numpy(np.where(mask, rows, -1)),
     }
-    return batch
 
 
 def description_hints(
