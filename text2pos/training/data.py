@@ -203,3 +203,30 @@ def description_hints(
         out.append(row)
         orders.append(order)
     return out, np.asarray(orders)
+
+
+def training_inputs(
+    data: Path, pointnet: Path, text_encoder: str, out: Path, device: str, rank: int
+) -> tuple[SplitData, SplitData, list[str], TextInputs]:
+    """Train and validation splits, the vocabulary of the training hints, and the text
+    inputs (sentence embeddings computed by rank 0 first, then read by the others)."""
+    from text2pos.models.text import build_vocabulary
+    from text2pos.training import distributed
+
+    train = load_split(data, "train", pointnet, device)
+    val = load_split(data, "val", pointnet, device)
+    vocabulary = build_vocabulary(sorted(set(train.desc_hints.ravel().tolist())))
+    text = TextInputs(text_encoder, vocabulary, out / "sentence_embeddings.npz")
+    sentences = np.concatenate([train.desc_hints.ravel(), val.desc_hints.ravel()])
+    if rank == 0:
+        text.prepare(sentences)
+    distributed.barrier()
+    text.prepare(sentences)
+    return train, val, vocabulary, text
+
+
+def standardize_sentences(encoder: torch.nn.Module, text: TextInputs, train: SplitData) -> None:
+    """Give a sentence-embedding text encoder the statistics of the training hints."""
+    if text.kind == "sentence":
+        sentences = sorted(set(train.desc_hints.ravel().tolist()))
+        encoder.set_statistics(torch.from_numpy(np.stack([text.embeddings[s] for s in sentences])))

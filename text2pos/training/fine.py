@@ -19,7 +19,6 @@ from tqdm import tqdm
 from text2pos import config as config_module
 from text2pos.config import FineConfig
 from text2pos.models.fine import FineModel, matching_loss
-from text2pos.models.text import build_vocabulary
 from text2pos.training import distributed
 from text2pos.training.checkpoint import save_checkpoint
 from text2pos.training.coarse import to_device
@@ -27,8 +26,9 @@ from text2pos.training.data import (
     SplitData,
     TextInputs,
     description_hints,
-    load_split,
     object_batch,
+    standardize_sentences,
+    training_inputs,
 )
 
 
@@ -126,20 +126,11 @@ def main(conf: FineConfig, data: Path, pointnet: Path, out: Path) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(conf.seed)
     rng = np.random.default_rng([conf.seed, rank])
-    train = load_split(data, "train", pointnet, conf.device)
-    val = load_split(data, "val", pointnet, conf.device)
-    vocabulary = build_vocabulary(sorted(set(train.desc_hints.ravel().tolist())))
-    text = TextInputs(conf.model.text_encoder, vocabulary, out / "sentence_embeddings.npz")
-    if rank == 0:
-        text.prepare(np.concatenate([train.desc_hints.ravel(), val.desc_hints.ravel()]))
-    distributed.barrier()
-    text.prepare(np.concatenate([train.desc_hints.ravel(), val.desc_hints.ravel()]))
+    train, val, vocabulary, text = training_inputs(
+        data, pointnet, conf.model.text_encoder, out, conf.device, rank
+    )
     model = FineModel(conf.model, len(vocabulary), train.features.shape[-1]).to(conf.device)
-    if conf.model.text_encoder == "sentence":
-        sentences = sorted(set(train.desc_hints.ravel().tolist()))
-        model.text.set_statistics(
-            torch.from_numpy(np.stack([text.embeddings[s] for s in sentences]))
-        )
+    standardize_sentences(model.text, text, train)
     trained = distributed.wrap(model)
     optimizer = torch.optim.Adam(model.parameters(), lr=conf.lr)
     rotations = train.features.shape[0]
