@@ -251,6 +251,24 @@ def _union(parent, i, j):  # pragma: no cover (compiled)
 
 
 @numba.njit(cache=True, nogil=True)
+def _number_components(parent, core):  # pragma: no cover (compiled)
+    """Union-find components of the core points numbered 0, 1, ... in the order of their
+    first point (sklearn's cluster order); -1 for points that are not core."""
+    n = core.shape[0]
+    labels = np.full(n, -1, np.int64)
+    number = np.full(n, -1, np.int64)
+    label = 0
+    for i in range(n):
+        if core[i]:
+            r = _find(parent, i)
+            if number[r] == -1:
+                number[r] = label
+                label += 1
+            labels[i] = number[r]
+    return labels
+
+
+@numba.njit(cache=True, nogil=True)
 def _symmetric_csr(pairs, n):  # pragma: no cover (compiled)
     """CSR adjacency (both directions) of an (E, 2) pair list, by counting sort."""
     indptr = np.zeros(n + 1, np.int64)
@@ -295,16 +313,7 @@ def _tile_structure(indptr, indices, tx, ty, min_samples):  # pragma: no cover (
                     _union(parent, p, q)
                 else:
                     cross_count[p + 1] += 1
-    component = np.full(n, -1, np.int32)
-    numbers = np.full(n, -1, np.int32)
-    k = 0
-    for p in range(n):
-        if core[p]:
-            r = _find(parent, p)
-            if numbers[r] == -1:
-                numbers[r] = k
-                k += 1
-            component[p] = numbers[r]
+    component = _number_components(parent, core).astype(np.int32)
     cross_indptr = np.cumsum(cross_count)
     cross_indices = np.empty(cross_indptr[n], np.int32)
     for p in range(n):
@@ -386,16 +395,7 @@ def _dbscan_tiles(
                 if j > i and core[j]:
                     _union(parent, i, j)
     # 4. Number clusters by their first core point, as sklearn does.
-    labels = np.full(n, -1, np.int64)
-    number = np.full(n, -1, np.int64)
-    label = 0
-    for i in range(n):
-        if core[i]:
-            r = _find(parent, i)
-            if number[r] == -1:
-                number[r] = label
-                label += 1
-            labels[i] = number[r]
+    labels = _number_components(parent, core)
     # 5. A border point joins the lowest-numbered cluster among its core neighbours.
     for i in range(n):
         if not core[i]:

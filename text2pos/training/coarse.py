@@ -85,7 +85,7 @@ def retrieval_recall(
 def main(conf: CoarseConfig, data: Path, pointnet: Path, out: Path) -> Path:
     """Train and write ``out/coarse.pt``; returns its path."""
     data, out = Path(data), Path(out)
-    rank, world = distributed.setup()
+    rank, world = distributed.setup(conf.device)
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(conf.seed)
     rng = np.random.default_rng([conf.seed, rank])

@@ -218,10 +218,12 @@ def training_inputs(
     vocabulary = build_vocabulary(sorted(set(train.desc_hints.ravel().tolist())))
     text = TextInputs(text_encoder, vocabulary, out / "sentence_embeddings.npz")
     sentences = np.concatenate([train.desc_hints.ravel(), val.desc_hints.ravel()])
+    # Rank 0 embeds and writes the cache; the others read it once it is there.
     if rank == 0:
         text.prepare(sentences)
     distributed.barrier()
-    text.prepare(sentences)
+    if rank != 0:
+        text.prepare(sentences)
     return train, val, vocabulary, text
 
 

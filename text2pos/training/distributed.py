@@ -9,16 +9,12 @@ import torch
 import torch.distributed as dist
 
 
-def setup() -> tuple[int, int]:
-    """(rank, world size); initialises the process group when started by torchrun."""
+def setup(device: str = "cpu") -> tuple[int, int]:
+    """(rank, world size); initialises the process group when started by torchrun:
+    nccl when training on CUDA, gloo on CPU."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world > 1 and not dist.is_initialized():
-        backend = (
-            "nccl"
-            if torch.cuda.is_available() and os.environ.get("TEXT2POS_DEVICE") == "cuda"
-            else "gloo"
-        )
-        dist.init_process_group(backend)
+        dist.init_process_group("nccl" if device == "cuda" else "gloo")
     return (dist.get_rank(), dist.get_world_size()) if dist.is_initialized() else (0, 1)
 
 

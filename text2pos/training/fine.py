@@ -122,7 +122,7 @@ def evaluate(
 def main(conf: FineConfig, data: Path, pointnet: Path, out: Path) -> Path:
     """Train and write ``out/fine.pt``; returns its path."""
     data, out = Path(data), Path(out)
-    rank, world = distributed.setup()
+    rank, world = distributed.setup(conf.device)
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(conf.seed)
     rng = np.random.default_rng([conf.seed, rank])
