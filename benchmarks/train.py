@@ -5,9 +5,10 @@
 
 Each model trains for ``--steps`` steps on random inputs of its real shapes (a PointNet++
 batch of objects of 256 points; a coarse batch of 64 descriptions of 6 hints and cells of
-16 instances with cached features), in a fresh process, after 3 warm-up steps. Seconds per
-epoch = seconds per step x steps per epoch (``max_objects`` objects for PointNet++, all
-training descriptions for coarse; the default is the ``full`` synthetic city's train split).
+16 instances with cached features; a fine batch of 32), through the training code's own loss
+functions, in a fresh process, after 3 warm-up steps. Seconds per epoch = seconds per step
+x steps per epoch (``max_objects`` objects for PointNet++, all training descriptions for
+coarse and fine; the default is the ``full`` synthetic city's train split).
 """
 
 from __future__ import annotations
@@ -21,10 +22,12 @@ from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from text2pos import config
 from text2pos.labels import CLASS_NAMES
+from text2pos.training.loop import optimizer_step
 
 
 def _pointnet(preset: str, steps: int, device: str) -> dict:
@@ -47,13 +50,7 @@ def _pointnet(preset: str, steps: int, device: str) -> dict:
     return {"seconds_per_step": seconds, "steps_per_epoch": conf.max_objects // conf.batch_size}
 
 
-def _coarse(preset: str, steps: int, device: str, descriptions: int) -> dict:
-    from text2pos.models.coarse import CoarseModel, info_nce_loss, ranking_loss
-
-    conf = config.COARSE_PRESETS[preset]
-    model = CoarseModel(conf.model, 60, 256).to(device)
-    optimizer = torch.optim.Adam(model.parameters(), lr=conf.lr)
-    b, n = conf.batch_size, 16
+def _cells(b: int, n: int, device: str) -> dict[str, torch.Tensor]:
     cells = {
         "features": torch.randn(b, n, 256),
         "rgb": torch.rand(b, n, 3),
@@ -62,25 +59,52 @@ def _coarse(preset: str, steps: int, device: str, descriptions: int) -> dict:
         "log_count": torch.rand(b, n) * 6,
         "mask": torch.ones(b, n, dtype=torch.bool),
     }
-    if conf.model.text_encoder == "lstm":
-        text = {"tokens": torch.randint(1, 60, (b, 6, 10))}
-    else:
-        text = {"hint_embeddings": torch.randn(b, 6, conf.model.sentence_dim)}
-    cells = {k: v.to(device) for k, v in cells.items()}
-    text = {k: v.to(device) for k, v in text.items()}
-    same = torch.eye(b, dtype=torch.bool, device=device)
+    return {k: v.to(device) for k, v in cells.items()}
 
-    def step():
-        t, c = model(text, cells)
-        if conf.loss == "ranking":
-            loss = ranking_loss(t, c, same, conf.margin)
-        else:
-            loss = info_nce_loss(t, c, same, model.temperature(conf.temperature))
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
 
-    seconds = _time(step, steps, device)
+def _text(text_encoder: str, b: int, sentence_dim: int, device: str) -> dict[str, torch.Tensor]:
+    if text_encoder == "lstm":
+        return {"tokens": torch.randint(1, 60, (b, 6, 10), device=device)}
+    return {"hint_embeddings": torch.randn(b, 6, sentence_dim, device=device)}
+
+
+def _coarse(preset: str, steps: int, device: str, descriptions: int) -> dict:
+    from text2pos.models.coarse import CoarseModel
+    from text2pos.training.coarse import batch_loss
+
+    conf = config.COARSE_PRESETS[preset]
+    model = CoarseModel(conf.model, 60, 256).to(device)
+    optimizer = torch.optim.Adam(model.parameters(), lr=conf.lr)
+    b = conf.batch_size
+    cells, ids = _cells(b, 16, device), np.arange(b)
+    text = _text(conf.model.text_encoder, b, conf.model.sentence_dim, device)
+    seconds = _time(
+        lambda: optimizer_step(optimizer, batch_loss(model, model, conf, text, cells, ids)),
+        steps,
+        device,
+    )
+    return {"seconds_per_step": seconds, "steps_per_epoch": -(-descriptions // b)}
+
+
+def _fine(preset: str, steps: int, device: str, descriptions: int) -> dict:
+    from text2pos.models.fine import FineModel
+    from text2pos.training.fine import batch_loss
+
+    conf = config.FINE_PRESETS[preset]
+    model = FineModel(conf.model, 60, 256).to(device)
+    optimizer = torch.optim.Adam(model.parameters(), lr=conf.lr)
+    b, n = conf.batch_size, conf.model.max_instances
+    cells = _cells(b, n, device)
+    text = _text(conf.model.text_encoder, b, conf.model.sentence_dim, device)
+    matches = torch.randint(-1, n, (b, 6), device=device)
+    pose, offsets = torch.rand(b, 2, device=device), torch.randn(b, 6, 2, device=device) * 0.1
+    seconds = _time(
+        lambda: optimizer_step(
+            optimizer, batch_loss(model, conf, text, cells, matches, pose, offsets)
+        ),
+        steps,
+        device,
+    )
     return {"seconds_per_step": seconds, "steps_per_epoch": -(-descriptions // b)}
 
 
@@ -101,8 +125,10 @@ def _run(kind: str, preset: str, steps: int, device: str, descriptions: int) -> 
     torch.manual_seed(0)
     if kind == "pointnet":
         result = _pointnet(preset, steps, device)
-    else:
+    elif kind == "coarse":
         result = _coarse(preset, steps, device, descriptions)
+    else:
+        result = _fine(preset, steps, device, descriptions)
     result["seconds_per_epoch"] = result["seconds_per_step"] * result["steps_per_epoch"]
     result["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return result
@@ -127,7 +153,7 @@ def main() -> None:
     }
     print("| model | preset | s/step | steps/epoch | s/epoch | peak RSS MB |")
     print("|---|---|---|---|---|---|")
-    for kind in ("pointnet", "coarse"):
+    for kind in ("pointnet", "coarse", "fine"):
         for preset in ("paper", "best"):
             with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
                 r = pool.submit(

@@ -62,3 +62,18 @@ def write_drive(root: Path, drive: str, windows: list[np.ndarray], num_frames: i
     poses.mkdir(parents=True, exist_ok=True)
     rows = [f"{f} 1 0 0 {f} 0 1 0 0 0 0 1 0" for f in range(num_frames)]
     (poses / "poses.txt").write_text("\n".join(rows) + "\n")
+
+
+@pytest.fixture(scope="session")
+def tiny_models(tiny_data, tiny_pointnet) -> tuple[Path, Path]:
+    """Coarse and fine (paper presets) trained briefly beside the tiny PointNet++."""
+    from text2pos.training import coarse, fine
+
+    run = tiny_pointnet.parent
+    coarse_path = coarse.main(
+        config.replace(config.COARSE_PRESETS["paper"], epochs=3), tiny_data, tiny_pointnet, run
+    )
+    fine_path = fine.main(
+        config.replace(config.FINE_PRESETS["paper"], epochs=2), tiny_data, tiny_pointnet, run
+    )
+    return coarse_path, fine_path

@@ -105,50 +105,43 @@ def test_flip_rewrites_direction_words():
     )
 
 
-def overfit(model_conf, loss, steps, tiny_data, tiny_pointnet, tmp_path):
+def overfit(conf, steps, tiny_data, tiny_pointnet, tmp_path):
+    from text2pos.training.coarse import batch_loss
     from text2pos.training.data import TextInputs, cell_batch, description_hints, load_split
+    from text2pos.training.loop import optimizer_step
 
     split = load_split(tiny_data, "train", tiny_pointnet)
     vocab = build_vocabulary(sorted(set(split.desc_hints.ravel().tolist())))
-    text = TextInputs(model_conf.text_encoder, vocab, tmp_path / "sentences.npz")
+    text = TextInputs(conf.model.text_encoder, vocab, tmp_path / "sentences.npz")
     text.prepare(split.desc_hints)
     torch.manual_seed(0)
-    model = CoarseModel(model_conf, len(vocab), split.features.shape[-1])
-    if model_conf.text_encoder == "sentence":
+    model = CoarseModel(conf.model, len(vocab), split.features.shape[-1])
+    if conf.model.text_encoder == "sentence":
         keys = sorted(set(split.desc_hints.ravel().tolist()))
         model.text.set_statistics(torch.from_numpy(np.stack([text.embeddings[k] for k in keys])))
-    optimizer = torch.optim.Adam(model.parameters(), lr=3e-4 if loss == "infonce" else 1e-3)
+    with torch.no_grad():
+        model.log_temperature.fill_(float(np.log(conf.initial_temperature)))
+    optimizer = torch.optim.Adam(model.parameters(), lr=conf.lr)
     # one description per cell, so that retrieval has one right answer
     _, first = np.unique(split.desc_cell, return_index=True)
     descriptions = first[:24]
     cells = split.desc_cell[descriptions]
-    same = torch.from_numpy(cells[:, None] == cells[None])
     hints, _ = description_hints(split, descriptions)
     for _ in range(steps):
-        t, c = model(text(hints), cell_batch(split, cells))
-        value = (
-            ranking_loss(t, c, same, 0.35)
-            if loss == "ranking"
-            else info_nce_loss(t, c, same, model.temperature(0.1))
+        optimizer_step(
+            optimizer,
+            batch_loss(model, model, conf, text(hints), cell_batch(split, cells), cells),
         )
-        optimizer.zero_grad()
-        value.backward()
-        optimizer.step()
     model.eval()
     with torch.no_grad():
         t, c = model(text(hints), cell_batch(split, cells))
     return ((t @ c.T).argmax(1) == torch.arange(len(cells))).float().mean().item()
 
 
-@pytest.mark.parametrize(
-    "model_conf, loss",
-    [
-        (config.CoarseModelConfig(), "ranking"),
-        (config.COARSE_PRESETS["best"].model, "infonce"),
-    ],
-)
-def test_overfits_tiny_set(model_conf, loss, tiny_data, tiny_pointnet, tmp_path):
-    assert overfit(model_conf, loss, 200, tiny_data, tiny_pointnet, tmp_path) >= 0.9
+@pytest.mark.parametrize("preset", ["paper", "best"])
+def test_overfits_tiny_set(preset, tiny_data, tiny_pointnet, tmp_path):
+    conf = config.COARSE_PRESETS[preset]
+    assert overfit(conf, 200, tiny_data, tiny_pointnet, tmp_path) >= 0.9
 
 
 @pytest.mark.parametrize("preset", ["paper", "best"])
@@ -157,7 +150,7 @@ def test_presets_train_end_to_end(preset, tiny_data, tiny_pointnet, tmp_path):
     path = coarse.main(conf, tiny_data, tiny_pointnet, tmp_path / "run")
     payload = torch.load(path, weights_only=True)
     assert payload["kind"] == "coarse" and payload["config"] == config.to_dict(conf)
-    assert set(payload["metrics"]["val_recall"]) == {"1", "5", "10"}
+    assert set(payload["metrics"]["val"]["recall"]) == {"1", "5", "10"}
     assert (tmp_path / "run" / "coarse_config.json").is_file()
     model = CoarseModel(
         conf.model, len(payload["extra"]["vocabulary"]), payload["extra"]["feature_dim"]

@@ -100,13 +100,14 @@ def overfit_fine(kind, tiny_data, tiny_pointnet, steps=200):
     from text2pos.models.fine import FineModel
     from text2pos.models.text import build_vocabulary
     from text2pos.training.data import TextInputs, description_hints, load_split, object_batch
-    from text2pos.training.fine import fine_loss, fine_samples
+    from text2pos.training.fine import batch_loss, fine_samples
 
     split = load_split(tiny_data, "train", tiny_pointnet)
     vocab = build_vocabulary(sorted(set(split.desc_hints.ravel().tolist())))
     text = TextInputs("lstm", vocab)
     torch.manual_seed(0)
-    model = FineModel(config.FineModelConfig(kind=kind), len(vocab), split.features.shape[-1])
+    conf = config.FineConfig(model=config.FineModelConfig(kind=kind))
+    model = FineModel(conf.model, len(vocab), split.features.shape[-1])
     optimizer = torch.optim.Adam(model.parameters(), lr=1e-3)
     d = np.arange(24)
     rows, matches, pose = fine_samples(split, d, 16, None)
@@ -114,9 +115,7 @@ def overfit_fine(kind, tiny_data, tiny_pointnet, steps=200):
     cells = object_batch(split, rows)
     offsets = torch.from_numpy(split.desc_best_offset_center[d])
     for _ in range(steps):
-        loss = fine_loss(
-            kind, model(text(hints), cells), matches, pose, offsets, cells["mask"], 1.0
-        )
+        loss = batch_loss(model, conf, text(hints), cells, matches, pose, offsets)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()

@@ -4,8 +4,29 @@ from pathlib import Path
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
+def snippet(containing: str) -> str:
+    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), re.S)
+    (block,) = [b for b in blocks if containing in b]
+    return block
+
+
 def test_format_snippet_runs(tiny_data, capsys):
-    snippet = re.search(r"```python\n(.*?)```", README.read_text(), re.S).group(1)
-    exec(snippet.replace('"DATA"', repr(str(tiny_data))), {})
+    exec(snippet("cells.npz").replace('"DATA"', repr(str(tiny_data))), {})
     out = capsys.readouterr().out
     assert "box float64" in out and "hint_text" in out and "The pose is" in out
+
+
+def test_localize_snippet_runs(tiny_data, tiny_models, capsys):
+    coarse, fine = tiny_models
+    code = snippet("Localizer")
+    code = code.replace('"DATA"', repr(str(tiny_data)))
+    code = code.replace('"RUN/coarse.pt"', repr(str(coarse))).replace(
+        '"RUN/fine.pt"', repr(str(fine))
+    )
+    code = code.replace(
+        '"The pose is west of a dark-green vegetation. ..."',
+        repr("The pose is west of a gray pole. The pose is north of a dark-green vegetation."),
+    )
+    exec(code, {})
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert len(lines) == 10 and lines[0].startswith("1 (")

@@ -91,11 +91,7 @@ def _overrides(args: argparse.Namespace) -> dict:
 
 
 def _train(args: argparse.Namespace) -> None:
-    if args.device == "cuda":
-        import torch
-
-        if not torch.cuda.is_available():
-            raise InputError("--device cuda: no CUDA device is available")
+    _check_device(args.device)
     if args.stage == "pointnet":
         from text2pos.training import pretrain
 
@@ -120,15 +116,64 @@ def _train(args: argparse.Namespace) -> None:
     print(f"wrote {path}")
 
 
-def _demo(args: argparse.Namespace) -> None:
-    from text2pos.dataset import plot, prepare
-    from text2pos.synth import generate
+def _check_device(device: str | None) -> None:
+    if device == "cuda":
+        import torch
 
-    out = Path(args.out)
-    city = generate.main(config_module.SYNTH_PRESETS["small"], out / "city")
-    data = prepare.main(config_module.PrepareConfig(), city, out / "data", workers=args.workers)
-    picture = plot.plot_map(data, None, out / "map.png")
-    print(f"\ncity (KITTI-360 layout): {city}\ndataset: {data}\nmap of a district: {picture}")
+        if not torch.cuda.is_available():
+            raise InputError("--device cuda: no CUDA device is available")
+
+
+def _evaluate(args: argparse.Namespace) -> None:
+    from text2pos.evaluation import evaluate
+
+    _check_device(args.device)
+    conf = config_module.replace(config_module.EvaluateConfig(), **_overrides(args))
+    conf = config_module.replace(conf, ablations=args.ablations)
+    fine = Path(args.fine) if args.fine else None
+    path = evaluate.main(conf, Path(args.data), Path(args.coarse), fine, args.split, Path(args.out))
+    print(f"wrote {path}")
+
+
+def _localize(args: argparse.Namespace) -> None:
+    from text2pos.localize import Localizer, parse_description
+
+    _check_device(args.device)
+    parse_description(args.text)  # fail on a bad description before loading anything
+    fine = Path(args.fine) if args.fine else None
+    localizer = Localizer.load(
+        Path(args.data), Path(args.coarse), fine, split=args.split, device=args.device or "cpu"
+    )
+    answers = localizer.localize(args.text, k=args.k)
+    if args.json:
+        print(json.dumps([{**vars(a), "xy": list(a.xy)} for a in answers], indent=2))
+        return
+    print("| rank | x (m) | y (m) | scene | cell | score |\n|---|---|---|---|---|---|")
+    for a in answers:
+        print(f"| {a.rank} | {a.x:.1f} | {a.y:.1f} | {a.scene} | {a.cell_id} | {a.score:.3f} |")
+
+
+def _serve(args: argparse.Namespace) -> None:
+    import uvicorn
+
+    from text2pos.localize import Localizer
+    from text2pos.service.app import create_app
+
+    _check_device(args.device)
+    fine = Path(args.fine) if args.fine else None
+    localizer = Localizer.load(
+        Path(args.data), Path(args.coarse), fine, split=args.split, device=args.device or "cpu"
+    )
+    app = create_app(localizer, Path(args.data))
+    print(f"serving on http://{args.host}:{args.port}/ (API docs at /docs)")
+    uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
+
+
+def _demo(args: argparse.Namespace) -> None:
+    from text2pos import demo
+
+    _check_device(args.device)
+    demo.main(Path(args.out), workers=args.workers, device=args.device or "cpu")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -220,10 +265,52 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_train)
 
     p = sub.add_parser(
+        "evaluate", help="localization recall of trained models on a split", formatter_class=fmt
+    )
+    p.add_argument("--data", required=True, help="prepared dataset folder")
+    p.add_argument("--coarse", required=True, help="RUN/coarse.pt")
+    p.add_argument("--fine", help="RUN/fine.pt (without it: coarse estimates only)")
+    p.add_argument("--split", choices=["train", "val", "test"], default="test")
+    p.add_argument("--out", required=True, help="evaluation folder")
+    p.add_argument(
+        "--ablations", action="store_true", help="oracle and random variants, fine-stage ablation"
+    )
+    p.add_argument("--seed", type=int, help="seed of the random variants and figure picks")
+    p.add_argument("--device", choices=["cpu", "cuda"], help="default cpu")
+    p.add_argument("--set", action="append", metavar="KEY=JSON", help="any EvaluateConfig field")
+    p.set_defaults(func=_evaluate)
+
+    p = sub.add_parser(
+        "localize", help="find where a description places you in a map", formatter_class=fmt
+    )
+    p.add_argument("text", help='the description, e.g. "The pose is west of a gray pole. ..."')
+    p.add_argument("--data", required=True, help="prepared dataset folder (the map)")
+    p.add_argument("--coarse", required=True, help="RUN/coarse.pt")
+    p.add_argument("--fine", help="RUN/fine.pt (without it: the retrieved cells' centres)")
+    p.add_argument("--split", help="search one split's scenes only (default: all)")
+    p.add_argument("--k", type=int, default=10, help="answers to return")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.add_argument("--device", choices=["cpu", "cuda"], help="default cpu")
+    p.set_defaults(func=_localize)
+
+    p = sub.add_parser(
+        "serve", help="HTTP localization service with a web page", formatter_class=fmt
+    )
+    p.add_argument("--data", required=True, help="prepared dataset folder (the map)")
+    p.add_argument("--coarse", required=True, help="RUN/coarse.pt")
+    p.add_argument("--fine", help="RUN/fine.pt")
+    p.add_argument("--split", help="serve one split's scenes only (default: all)")
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--port", type=int, default=8000)
+    p.add_argument("--device", choices=["cpu", "cuda"], help="default cpu")
+    p.set_defaults(func=_serve)
+
+    p = sub.add_parser(
         "demo", help="the whole chain on the embedded small synthetic city", formatter_class=fmt
     )
     p.add_argument("--out", default="demo_out", help="output folder")
     p.add_argument("--workers", type=int, default=2, help="parallel processes")
+    p.add_argument("--device", choices=["cpu", "cuda"], help="default cpu")
     p.set_defaults(func=_demo)
     return parser
 

@@ -220,9 +220,10 @@ class CoarseConfig:
     model: CoarseModelConfig = CoarseModelConfig()
     loss: str = "ranking"  # ranking | infonce
     margin: float = 0.35
-    temperature: float = 0.1
+    temperature: float = 0.1  # lowest InfoNCE temperature
+    initial_temperature: float = 1.0  # the learned temperature starts here
     hard_negatives: float = 0.0  # share of batches drawn from neighbouring cells
-    epochs: int = 16
+    epochs: int = 8  # the paper's 16, halved for 2 CPU cores
     batch_size: int = 64
     lr: float = 1e-3
     augment: bool = True  # hint shuffling, cell flips with direction words, instance rotation
@@ -236,15 +237,10 @@ class CoarseConfig:
 
 COARSE_PRESETS: dict[str, CoarseConfig] = {
     "paper": CoarseConfig(),
-    # Frozen MiniLM hints + InfoNCE + hard negatives + size embeddings. The transformer cell
-    # encoder is available (cell_encoder="transformer") but fitted slower than EdgeConv with
-    # the sentence head in our tests; the full-data comparison decides the final choice.
-    "best": CoarseConfig(
-        model=CoarseModelConfig(text_encoder="sentence", size_embedding=True),
-        loss="infonce",
-        hard_negatives=0.5,
-        lr=3e-4,
-    ),
+    # Chosen on the full synthetic city's validation split (README, "Choosing best"):
+    # symmetric InfoNCE with a learned temperature from 0.2 (floor 0.05) beat the ranking
+    # loss, the MiniLM text head, the transformer cell encoder and hard negatives.
+    "best": CoarseConfig(loss="infonce", initial_temperature=0.2, temperature=0.05),
 }
 
 
@@ -272,7 +268,7 @@ class FineConfig:
     """Position refinement training (paper: Adam, batch 32, lr 3e-4, 16 epochs)."""
 
     model: FineModelConfig = FineModelConfig()
-    epochs: int = 16
+    epochs: int = 12  # the paper's 16, cut for 2 CPU cores
     batch_size: int = 32
     lr: float = 3e-4
     offset_weight: float = 1.0  # weight of the translation MSE next to the matching loss
@@ -287,3 +283,23 @@ FINE_PRESETS: dict[str, FineConfig] = {
         model=FineModelConfig(kind="regressor", text_encoder="sentence", size_embedding=True)
     ),
 }
+
+
+@dataclass(frozen=True)
+class EvaluateConfig:
+    """Evaluation of the pipeline on a split (Text2Pos Sec. 5)."""
+
+    top_k: tuple[int, ...] = (1, 5, 10)
+    thresholds_m: tuple[float, ...] = (5.0, 10.0, 15.0)
+    fine_thresholds_m: tuple[float, ...] = (2.0, 5.0, 10.0)  # the fine-stage ablation
+    ablations: bool = False  # oracle and random variants, fine-stage ablation
+    num_examples: int = 3  # successes and as many failures in the top-3 figure
+    batch_size: int = 512
+    seed: int = 0
+    device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        if not self.top_k or min(self.top_k) < 1:
+            raise ConfigError("top_k: give whole numbers of at least 1")
+        if not self.thresholds_m or min(self.thresholds_m) <= 0:
+            raise ConfigError("thresholds_m: give positive distances")

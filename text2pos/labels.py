@@ -6,6 +6,8 @@ ones KITTI360Pose uses are listed, so that we need not depend on that package.
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 # KITTI-360 label id -> KITTI360Pose class name.
@@ -132,3 +134,16 @@ def color_name(rgb: np.ndarray) -> np.ndarray:
     rgb = np.asarray(rgb, dtype=np.float64)
     d = ((rgb[..., None, :] - COLOR_CENTERS_RGB) ** 2).sum(-1)
     return np.asarray(COLOR_NAMES)[d.argmin(-1)]
+
+
+# Longest names first, so that "traffic light" is found before a shorter name inside it.
+_NAMED_CLASS = re.compile(
+    r"\b(" + "|".join(re.escape(n) for n in sorted(CLASS_NAMES[1:], key=len, reverse=True)) + r")\b"
+)
+
+
+def named_class(sentence: str) -> int:
+    """Index of the (last) object class a hint names, 0 when it names none:
+    ``"The pose is west of a dark-green vegetation."`` -> ``CLASS_INDEX["vegetation"]``."""
+    found = _NAMED_CLASS.findall(sentence.lower())
+    return CLASS_INDEX[found[-1]] if found else 0

@@ -204,11 +204,13 @@ class FineModel(nn.Module):
             self.head = HintRegressor(conf.dim, conf.blocks)
 
     def forward(
-        self, text: dict[str, torch.Tensor], cells: dict[str, torch.Tensor]
+        self, text: dict[str, torch.Tensor], cells: dict[str, torch.Tensor], repeats: int = 1
     ) -> dict[str, torch.Tensor]:
-        """``text``: the text encoder's inputs for B descriptions of H hints; ``cells``: a
-        padded batch of their cells (``training.data`` layout). Returns the head's outputs."""
-        hints = self.text(text)[1]
+        """``text``: the text encoder's inputs for B / ``repeats`` descriptions of H hints;
+        ``cells``: a padded batch of B cells (``training.data`` layout), ``repeats``
+        consecutive cells per description (the top-k cells of a query share its text
+        encoding). Returns the head's outputs."""
+        hints = self.text(text)[1].repeat_interleave(repeats, dim=0)
         data = {
             "hints": hints,
             "hint_mask": torch.ones(hints.shape[:2], dtype=torch.bool, device=hints.device),

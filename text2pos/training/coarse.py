@@ -8,19 +8,15 @@ among all validation cells; the best epoch by the mean of recall@1/5/10 is kept.
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
 import torch
 from scipy.spatial import cKDTree
-from tqdm import tqdm
 
-from text2pos import config as config_module
 from text2pos.config import CoarseConfig
 from text2pos.models.coarse import CoarseModel, info_nce_loss, ranking_loss
 from text2pos.training import distributed
-from text2pos.training.checkpoint import save_checkpoint
 from text2pos.training.data import (
     SplitData,
     TextInputs,
@@ -29,12 +25,9 @@ from text2pos.training.data import (
     standardize_sentences,
     training_inputs,
 )
+from text2pos.training.loop import fit, optimizer_step, run_extra, to_device
 
 RECALL_AT = (1, 5, 10)
-
-
-def to_device(batch: dict[str, torch.Tensor], device: str) -> dict[str, torch.Tensor]:
-    return {k: v.to(device) for k, v in batch.items()}
 
 
 def batches(split: SplitData, conf: CoarseConfig, rng: np.random.Generator) -> list[np.ndarray]:
@@ -54,22 +47,30 @@ def batches(split: SplitData, conf: CoarseConfig, rng: np.random.Generator) -> l
 
 
 @torch.no_grad()
+def embed_cells(model: CoarseModel, split: SplitData, device: str, batch: int = 256):
+    """Unit embeddings (C, dim) of every cell of a split (rotation 0, no flips)."""
+    model.eval()
+    return torch.cat(
+        [
+            model.encode_cells(
+                to_device(cell_batch(split, np.arange(i, min(i + batch, split.num_cells))), device)
+            ).cpu()
+            for i in range(0, split.num_cells, batch)
+        ]
+    )
+
+
+@torch.no_grad()
 def embed_split(
     model: CoarseModel, split: SplitData, text: TextInputs, device: str, batch: int = 256
 ):
-    """Unit embeddings of every cell (C, D) and every description (D, D') of a split."""
+    """Unit embeddings of every cell (C, dim) and every description (D, dim) of a split."""
     model.eval()
-    cells = [
-        model.encode_cells(
-            to_device(cell_batch(split, np.arange(i, min(i + batch, split.num_cells))), device)
-        ).cpu()
-        for i in range(0, split.num_cells, batch)
-    ]
     descriptions = []
     for i in range(0, split.num_descriptions, batch):
         hints, _ = description_hints(split, np.arange(i, min(i + batch, split.num_descriptions)))
         descriptions.append(model.encode_text(to_device(text(hints), device)).cpu())
-    return torch.cat(cells), torch.cat(descriptions)
+    return embed_cells(model, split, device, batch), torch.cat(descriptions)
 
 
 def retrieval_recall(
@@ -80,6 +81,23 @@ def retrieval_recall(
     top = (descriptions @ cells.T).topk(k, dim=-1).indices.numpy()
     hit = top == truth[:, None]
     return {str(r): float(hit[:, :r].any(1).mean()) for r in RECALL_AT}
+
+
+def batch_loss(
+    model: CoarseModel,
+    trained: torch.nn.Module,
+    conf: CoarseConfig,
+    text_inputs: dict[str, torch.Tensor],
+    cell_inputs: dict[str, torch.Tensor],
+    cells: np.ndarray,
+) -> torch.Tensor:
+    """The loss of B descriptions and their ground-truth cells (ids ``cells`` (B,): pairs
+    that share a cell are not negatives). ``trained`` is ``model`` or its DDP wrapper."""
+    text_emb, cell_emb = trained(text_inputs, cell_inputs)
+    same = torch.from_numpy(cells[:, None] == cells[None, :]).to(text_emb.device)
+    if conf.loss == "ranking":
+        return ranking_loss(text_emb, cell_emb, same, conf.margin)
+    return info_nce_loss(text_emb, cell_emb, same, model.temperature(conf.temperature))
 
 
 def main(conf: CoarseConfig, data: Path, pointnet: Path, out: Path) -> Path:
@@ -94,80 +112,50 @@ def main(conf: CoarseConfig, data: Path, pointnet: Path, out: Path) -> Path:
     )
     model = CoarseModel(conf.model, len(vocabulary), train.features.shape[-1]).to(conf.device)
     standardize_sentences(model.text, text, train)
+    with torch.no_grad():
+        model.log_temperature.fill_(float(np.log(conf.initial_temperature)))
     model.log_temperature.requires_grad_(conf.loss == "infonce")  # DDP: no unused parameters
     trained = distributed.wrap(model)
     optimizer = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=conf.lr)
     rotations = train.features.shape[0]
-    best, best_state, history = -1.0, None, []
-    start = time.perf_counter()
-    for epoch in range(conf.epochs):
-        model.train()
-        epoch_batches = distributed.shard(
-            batches(train, conf, np.random.default_rng([conf.seed, epoch])), rank, world
+
+    def step(descriptions: np.ndarray) -> torch.Tensor:
+        cells = train.desc_cell[descriptions]
+        b = len(descriptions)
+        flip_x = rng.random(b) < 0.5 if conf.augment else None
+        flip_y = rng.random(b) < 0.5 if conf.augment else None
+        rotation = rng.integers(rotations, size=b) if conf.augment else None
+        hints, _ = description_hints(
+            train, descriptions, flip_x, flip_y, rng if conf.augment else None
         )
-        bar = tqdm(
-            epoch_batches,
-            desc=f"coarse epoch {epoch + 1}/{conf.epochs}",
-            unit="batch",
-            disable=rank != 0,
+        cell_inputs = cell_batch(train, cells, rotation, flip_x, flip_y)
+        loss = batch_loss(
+            model,
+            trained,
+            conf,
+            to_device(text(hints), conf.device),
+            to_device(cell_inputs, conf.device),
+            cells,
         )
-        losses = []
-        for descriptions in bar:
-            cells = train.desc_cell[descriptions]
-            b = len(descriptions)
-            flip_x = rng.random(b) < 0.5 if conf.augment else None
-            flip_y = rng.random(b) < 0.5 if conf.augment else None
-            rotation = rng.integers(rotations, size=b) if conf.augment else None
-            hints, _ = description_hints(
-                train, descriptions, flip_x, flip_y, rng if conf.augment else None
-            )
-            cell_inputs = cell_batch(train, cells, rotation, flip_x, flip_y)
-            text_emb, cell_emb = trained(
-                to_device(text(hints), conf.device), to_device(cell_inputs, conf.device)
-            )
-            same = torch.from_numpy(cells[:, None] == cells[None, :]).to(conf.device)
-            if conf.loss == "ranking":
-                loss = ranking_loss(text_emb, cell_emb, same, conf.margin)
-            else:
-                loss = info_nce_loss(text_emb, cell_emb, same, model.temperature(conf.temperature))
-            optimizer.zero_grad()
-            loss.backward()
-            optimizer.step()
-            losses.append(loss.item())
-            bar.set_postfix(loss=f"{np.mean(losses[-50:]):.3f}")
+        return optimizer_step(optimizer, loss)
+
+    def validate() -> dict:
         cells_emb, desc_emb = embed_split(model, val, text, conf.device)
-        recall = retrieval_recall(cells_emb, desc_emb, val.desc_cell)
-        score = float(np.mean(list(recall.values())))
-        history.append({"epoch": epoch + 1, "loss": float(np.mean(losses)), "val_recall": recall})
-        if rank == 0:
-            tqdm.write(
-                f"epoch {epoch + 1}: loss {np.mean(losses):.4f}, val retrieval recall@1/5/10 "
-                + "/".join(f"{recall[str(k)]:.3f}" for k in RECALL_AT)
-            )
-        if score > best:
-            best, best_recall = score, recall
-            best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
-    metrics = {
-        "world_size": world,
-        "ranks_identical": distributed.same_weights(model),
-        "val_recall": best_recall,
-        "history": history,
-        "train_seconds": time.perf_counter() - start,
-        "train_descriptions": train.num_descriptions,
-        "val_descriptions": val.num_descriptions,
-        "val_cells": val.num_cells,
-    }
-    path = out / "coarse.pt"
-    if rank == 0:
-        config_module.save(conf, out / "coarse_config.json")
-        save_checkpoint(
-            path,
-            "coarse",
-            best_state,
-            config_module.to_dict(conf),
-            extra={"vocabulary": vocabulary, "feature_dim": int(train.features.shape[-1])},
-            metrics=metrics,
-        )
-    distributed.barrier()
-    distributed.teardown()
-    return path
+        return {"recall": retrieval_recall(cells_emb, desc_emb, val.desc_cell)}
+
+    return fit(
+        "coarse",
+        conf,
+        model,
+        lambda epoch: batches(train, conf, np.random.default_rng([conf.seed, epoch])),
+        step,
+        validate,
+        score=lambda m: float(np.mean(list(m["recall"].values()))),
+        describe=lambda m: (
+            "retrieval recall@1/5/10 " + "/".join(f"{m['recall'][str(k)]:.3f}" for k in RECALL_AT)
+        ),
+        out=out,
+        rank=rank,
+        world=world,
+        extra=run_extra(vocabulary, train, pointnet, out),
+    )

@@ -71,14 +71,28 @@ class SplitData:
         return len(self.desc_cell)
 
 
-def load_split(data: Path, split: str, pointnet: Path, device: str = "cpu") -> SplitData:
-    scenes = read_splits(data)[split]
+def load_split(
+    data: Path, split: str, pointnet: Path, device: str = "cpu", rotations: int | None = None
+) -> SplitData:
+    scenes = read_splits(data).get(split, [])
     if not scenes:
         raise InputError(f"{data}: the {split} split has no scenes")
+    return load_scenes(data, scenes, pointnet, device, rotations)
+
+
+def load_scenes(
+    data: Path,
+    scenes: list[str],
+    pointnet: Path,
+    device: str = "cpu",
+    rotations: int | None = None,
+) -> SplitData:
+    """The cells and descriptions of ``scenes``, one after the other, with the features of
+    ``rotations`` rotations (default: the PointNet++ checkpoint's)."""
     parts: dict[str, list] = {}
     cell_base, object_base = 0, 0
     for s, name in enumerate(scenes):
-        objects = scene_features(data, name, pointnet, device)
+        objects = scene_features(data, name, pointnet, device, rotations)
         scene = Scene(data, name)
         q = scene.queries
         boxes = scene.cells["box"]

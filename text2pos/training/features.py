@@ -45,30 +45,36 @@ def load_pointnet(path: Path, device: str = "cpu") -> tuple[ObjectClassifier, Pr
 
 @torch.no_grad()
 def scene_features(
-    data: Path, scene: str, pointnet: Path, device: str = "cpu"
+    data: Path, scene: str, pointnet: Path, device: str = "cpu", rotations: int | None = None
 ) -> dict[str, np.ndarray]:
     """Cell objects of ``scene`` (see ``objects.scene_objects``, without the points) and
     ``features`` (R, M, D) float16: the backbone's features of each object under R
-    rotations about z (rotation 0 is the object as it is)."""
+    rotations about z (rotation 0 is the object as it is). R is the checkpoint's
+    ``rotations`` for training; inference asks for ``rotations=1``, and a cache with
+    more rotations serves it."""
     pointnet = Path(pointnet)
     folder = pointnet.parent / "features"
     folder.mkdir(exist_ok=True)
     path = folder / f"{scene}.npz"
     source = file_digest(pointnet) + file_digest(schema.scene_dir(data, scene) / "cells.npz")
+    model, conf = load_pointnet(pointnet, device)
+    rotations = conf.rotations if rotations is None else rotations
     if path.is_file():
         with np.load(path, allow_pickle=False) as f:
-            if str(f["source"]) == source:
-                return {k: f[k] for k in f.files if k != "source"}
-    model, conf = load_pointnet(pointnet, device)
+            if str(f["source"]) == source and f["features"].shape[0] >= rotations:
+                out = {k: f[k] for k in f.files if k != "source"}
+                if rotations < len(out["features"]):  # a copy, so the rest is freed
+                    out["features"] = out["features"][:rotations].copy()
+                return out
     objects = scene_objects(Scene(data, scene), conf.model.num_points, seed=0)
     points = torch.from_numpy(objects.pop("points"))
     features = []
-    for r in range(conf.rotations):
+    for r in range(rotations):
         angle = torch.full((1,), 2 * np.pi * r / conf.rotations)
         rows = []
         for i in tqdm(
             range(0, len(points), 512),
-            desc=f"{scene} features {r + 1}/{conf.rotations}",
+            desc=f"{scene} features {r + 1}/{rotations}",
             unit="batch",
             leave=False,
         ):
@@ -101,18 +107,25 @@ def sentence_model():
     return _SENTENCE_MODEL
 
 
-def sentence_embeddings(sentences: list[str], cache: Path) -> dict[str, np.ndarray]:
-    """MiniLM embeddings (384,) of each distinct sentence, cached in ``cache`` (npz)."""
-    known: dict[str, np.ndarray] = {}
-    if cache.is_file():
-        with np.load(cache, allow_pickle=False) as f:
-            known = dict(zip(f["sentences"].tolist(), f["embeddings"]))
+def read_sentence_cache(cache: Path) -> dict[str, np.ndarray]:
+    """The embeddings stored in a sentence cache; empty when there is none."""
+    if not Path(cache).is_file():
+        return {}
+    with np.load(cache, allow_pickle=False) as f:
+        return dict(zip(f["sentences"].tolist(), f["embeddings"]))
+
+
+def sentence_embeddings(sentences: list[str], cache: Path | None) -> dict[str, np.ndarray]:
+    """MiniLM embeddings (384,) of each distinct sentence, cached in ``cache`` (npz; None:
+    nothing is written)."""
+    known = read_sentence_cache(cache) if cache is not None else {}
     missing = sorted(set(sentences) - set(known))
     if missing:
         vectors = sentence_model().encode(missing, batch_size=128, convert_to_numpy=True)
         known.update(zip(missing, vectors.astype(np.float32)))
-        keys = sorted(known)
-        tmp = cache.with_name(cache.name + ".tmp.npz")
-        np.savez(tmp, sentences=np.asarray(keys), embeddings=np.stack([known[k] for k in keys]))
-        tmp.replace(cache)
+        if cache is not None:
+            keys = sorted(known)
+            tmp = cache.with_name(cache.name + ".tmp.npz")
+            np.savez(tmp, sentences=np.asarray(keys), embeddings=np.stack([known[k] for k in keys]))
+            tmp.replace(cache)
     return known

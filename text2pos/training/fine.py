@@ -9,19 +9,15 @@ position (MSE). Validation: localization error in metres with the ground-truth c
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
-from text2pos import config as config_module
 from text2pos.config import FineConfig
+from text2pos.labels import named_class
 from text2pos.models.fine import FineModel, matching_loss
 from text2pos.training import distributed
-from text2pos.training.checkpoint import save_checkpoint
-from text2pos.training.coarse import to_device
 from text2pos.training.data import (
     SplitData,
     TextInputs,
@@ -30,58 +26,76 @@ from text2pos.training.data import (
     standardize_sentences,
     training_inputs,
 )
+from text2pos.training.loop import fit, optimizer_step, run_extra, to_device
+
+
+def inference_rows(
+    split: SplitData, cells: np.ndarray, hints: list[list[str]], max_instances: int
+) -> list[np.ndarray]:
+    """The object rows the fine model sees in each cell at inference, where the hinted
+    objects are unknown: objects of a class that one of the hints names first, then the
+    others, each group largest (most points) first; at most ``max_instances``."""
+    rows = []
+    for c, sentences in zip(cells, hints):
+        start, stop = split.cell_offsets[c], split.cell_offsets[c + 1]
+        named = np.isin(split.class_index[start:stop], [named_class(s) for s in sentences])
+        order = np.lexsort((-split.log_count[start:stop], ~named))
+        rows.append(start + order[:max_instances])
+    return rows
 
 
 def fine_samples(
     split: SplitData, descriptions: np.ndarray, max_instances: int, rng: np.random.Generator | None
 ):
-    """Object rows per description (hinted instances first), ground-truth matches (B, H)
-    as positions in those rows (-1: unmatched), poses in the cell frame (B, 2)."""
-    rows, matches = [], []
-    for d in descriptions:
-        c = split.desc_cell[d]
-        start, stop = split.cell_offsets[c], split.cell_offsets[c + 1]
-        hinted = [int(j) for j in dict.fromkeys(split.desc_hint_cell_object[d].tolist()) if j >= 0]
-        others = [j for j in range(stop - start) if j not in hinted]
-        if rng is not None:
-            others = list(rng.permutation(others))
-        chosen = (hinted + others)[:max_instances]
-        position = {j: i for i, j in enumerate(chosen)}
-        rows.append(start + np.asarray(chosen, dtype=np.int64))
-        matches.append(
-            [position.get(int(j), -1) if j >= 0 else -1 for j in split.desc_hint_cell_object[d]]
-        )
-    corner = (
-        split.cell_center_w[split.desc_cell[descriptions]]
-        - split.cell_size[split.desc_cell[descriptions], None] / 2
-    )
-    pose = (split.desc_pose_w[descriptions] - corner) / split.cell_size[
-        split.desc_cell[descriptions], None
-    ]
+    """Object rows per description in its ground-truth cell, ground-truth matches (B, H) as
+    positions in those rows (-1: unmatched), poses in the cell frame (B, 2).
+
+    Training (``rng`` given): the hinted instances first, then random others. Validation
+    (``rng`` None): the rows of ``inference_rows``, as the pipeline will see them."""
+    cells = split.desc_cell[descriptions]
+    if rng is None:
+        hints = [[str(h) for h in split.desc_hints[d]] for d in descriptions]
+        rows = inference_rows(split, cells, hints, max_instances)
+    else:
+        rows = []
+        for d, c in zip(descriptions, cells):
+            start, stop = split.cell_offsets[c], split.cell_offsets[c + 1]
+            hinted = [int(j) for j in dict.fromkeys(split.desc_hint_cell_object[d]) if j >= 0]
+            others = rng.permutation([j for j in range(stop - start) if j not in hinted])
+            rows.append(start + np.asarray(hinted + others.tolist(), np.int64)[:max_instances])
+    matches = []
+    for d, c, r in zip(descriptions, cells, rows):
+        position = {int(j) - int(split.cell_offsets[c]): i for i, j in enumerate(r)}
+        matches.append([position.get(int(j), -1) for j in split.desc_hint_cell_object[d]])
+    corner = split.cell_center_w[cells] - split.cell_size[cells, None] / 2
+    pose = (split.desc_pose_w[descriptions] - corner) / split.cell_size[cells, None]
     return rows, torch.tensor(matches, dtype=torch.long), torch.from_numpy(pose.astype(np.float32))
 
 
-def fine_loss(
-    kind: str,
-    out: dict[str, torch.Tensor],
+def batch_loss(
+    trained: torch.nn.Module,
+    conf: FineConfig,
+    text_inputs: dict[str, torch.Tensor],
+    cells: dict[str, torch.Tensor],
     matches: torch.Tensor,
     pose: torch.Tensor,
     offsets: torch.Tensor,
-    object_mask: torch.Tensor,
-    offset_weight: float,
 ) -> torch.Tensor:
     """Regressor: squared error of the position. Matcher: SuperGlue's matching loss plus the
     squared error of the translations of the hints with a ground-truth match.
 
+    ``trained``: the model or its DDP wrapper; ``cells``: the inputs of ``object_batch``;
     matches (B, H); pose (B, 2) and offsets (B, H, 2) (pose minus matched centre) in the
-    cell frame; object_mask (B, N)."""
-    if kind == "regressor":
+    cell frame."""
+    out = trained(text_inputs, cells)
+    if conf.model.kind == "regressor":
         return ((out["position"] - pose) ** 2).sum(-1).mean()
     hint_mask = torch.ones_like(matches, dtype=torch.bool)
-    loss = matching_loss(out["log_assignment"], matches, hint_mask, object_mask)
+    loss = matching_loss(out["log_assignment"], matches, hint_mask, cells["mask"])
     matched = matches >= 0
     if matched.any():
-        loss = loss + offset_weight * ((out["translation"] - offsets) ** 2).sum(-1)[matched].mean()
+        translation_error = ((out["translation"] - offsets) ** 2).sum(-1)[matched].mean()
+        loss = loss + conf.offset_weight * translation_error
     return loss
 
 
@@ -134,68 +148,40 @@ def main(conf: FineConfig, data: Path, pointnet: Path, out: Path) -> Path:
     trained = distributed.wrap(model)
     optimizer = torch.optim.Adam(model.parameters(), lr=conf.lr)
     rotations = train.features.shape[0]
-    best, best_state, history = np.inf, None, []
-    start = time.perf_counter()
-    for epoch in range(conf.epochs):
-        model.train()
+
+    def epoch_batches(epoch: int) -> list[np.ndarray]:
         order = np.random.default_rng([conf.seed, epoch]).permutation(train.num_descriptions)
-        epoch_batches = [
-            order[i : i + conf.batch_size] for i in range(0, len(order), conf.batch_size)
-        ]
-        epoch_batches = distributed.shard(epoch_batches, rank, world)
-        bar = tqdm(
-            epoch_batches,
-            desc=f"fine epoch {epoch + 1}/{conf.epochs}",
-            unit="batch",
-            disable=rank != 0,
+        return [order[i : i + conf.batch_size] for i in range(0, len(order), conf.batch_size)]
+
+    def step(d: np.ndarray) -> torch.Tensor:
+        rows, matches, pose = fine_samples(train, d, conf.model.max_instances, rng)
+        rotation = rng.integers(rotations, size=len(d)) if conf.augment else None
+        hints, _ = description_hints(train, d)
+        loss = batch_loss(
+            trained,
+            conf,
+            to_device(text(hints), conf.device),
+            to_device(object_batch(train, rows, rotation), conf.device),
+            matches.to(conf.device),
+            pose.to(conf.device),
+            torch.from_numpy(train.desc_best_offset_center[d]).to(conf.device),
         )
-        losses = []
-        for d in bar:
-            rows, matches, pose = fine_samples(train, d, conf.model.max_instances, rng)
-            rotation = rng.integers(rotations, size=len(d)) if conf.augment else None
-            hints, _ = description_hints(train, d)
-            cells = object_batch(train, rows, rotation)
-            result = trained(to_device(text(hints), conf.device), to_device(cells, conf.device))
-            offsets = torch.from_numpy(train.desc_best_offset_center[d]).to(conf.device)
-            loss = fine_loss(
-                conf.model.kind,
-                result,
-                matches.to(conf.device),
-                pose.to(conf.device),
-                offsets,
-                cells["mask"].to(conf.device),
-                conf.offset_weight,
-            )
-            optimizer.zero_grad()
-            loss.backward()
-            optimizer.step()
-            losses.append(loss.item())
-            bar.set_postfix(loss=f"{np.mean(losses[-50:]):.4f}")
-        metrics = evaluate(model, val, text, conf)
-        history.append({"epoch": epoch + 1, "loss": float(np.mean(losses)), "val": metrics})
-        if rank == 0:
-            tqdm.write(
-                f"epoch {epoch + 1}: loss {np.mean(losses):.4f}, val error mean "
-                f"{metrics['mean_error_m']:.2f} m, median {metrics['median_error_m']:.2f} m, "
-                f"within 5 m {metrics['within_5m']:.3f}"
-            )
-        if metrics["mean_error_m"] < best:
-            best, best_metrics = metrics["mean_error_m"], metrics
-            best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
-    metrics = {
-        "world_size": world,
-        "ranks_identical": distributed.same_weights(model),
-        "val": best_metrics,
-        "history": history,
-        "train_seconds": time.perf_counter() - start,
-    }
-    path = out / "fine.pt"
-    if rank == 0:
-        config_module.save(conf, out / "fine_config.json")
-        extra = {"vocabulary": vocabulary, "feature_dim": int(train.features.shape[-1])}
-        save_checkpoint(
-            path, "fine", best_state, config_module.to_dict(conf), extra=extra, metrics=metrics
-        )
-    distributed.barrier()
-    distributed.teardown()
-    return path
+        return optimizer_step(optimizer, loss)
+
+    return fit(
+        "fine",
+        conf,
+        model,
+        epoch_batches,
+        step,
+        lambda: evaluate(model, val, text, conf),
+        score=lambda m: -m["mean_error_m"],
+        describe=lambda m: (
+            f"error mean {m['mean_error_m']:.2f} m, median "
+            f"{m['median_error_m']:.2f} m, within 5 m {m['within_5m']:.3f}"
+        ),
+        out=out,
+        rank=rank,
+        world=world,
+        extra=run_extra(vocabulary, train, pointnet, out),
+    )

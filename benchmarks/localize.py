@@ -1,0 +1,150 @@
+"""Localization latency and throughput on a large cell database.
+
+    python benchmarks/localize.py --data DATA --coarse RUN/coarse.pt --fine RUN/fine.pt
+        [--min-cells 17000] [--queries 300] [--batch 256] [--out benchmarks/results/localize.json]
+
+The database is every cell of DATA (all splits). When it holds fewer than ``--min-cells``
+cells (KITTI360Pose has about 17 000), the faiss index is grown with the embeddings of the
+same cells mirrored east-west (distinct embeddings of plausible cells); a hit on a mirrored
+copy is refined in its original cell, so the fine stage costs the same. Queries are the
+test descriptions, as text. Measured, after 10 warm-up queries:
+- single queries: p50/p99 milliseconds of ``localize(text, k=10)`` (parse, text encoding,
+  faiss search, fine model in the top-10 cells) and of coarse retrieval alone;
+- batches: queries per second of retrieval alone and of retrieval + fine on the top-10.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import faiss
+import numpy as np
+import torch
+
+from text2pos.localize import Localizer, parse_description
+from text2pos.training.data import cell_batch
+from text2pos.training.loop import to_device
+
+
+def grow_index(localizer: Localizer, min_cells: int) -> int:
+    """Add mirrored copies of the cells until the index holds ``min_cells``; returns its size."""
+    db, real = localizer.database, localizer.num_cells
+    embeddings = [localizer.cell_embeddings]
+    total = real
+    with torch.no_grad():
+        for flip in ("x", "y", "xy"):
+            if total >= min_cells:
+                break
+            rows = []
+            for i in range(0, real, 256):
+                cells = np.arange(i, min(i + 256, real))
+                flip_x = np.full(len(cells), "x" in flip)
+                flip_y = np.full(len(cells), "y" in flip)
+                batch = cell_batch(db, cells, None, flip_x, flip_y)
+                rows.append(localizer.coarse.encode_cells(to_device(batch, localizer.device)))
+            embeddings.append(torch.cat(rows).cpu().numpy().astype(np.float32))
+            total += real
+    index = faiss.IndexFlatIP(embeddings[0].shape[1])
+    index.add(np.concatenate(embeddings))
+    search = index.search
+
+    def search_original(query: np.ndarray, k: int):
+        scores, cells = search(query, k)
+        return scores, cells % real
+
+    index.search = search_original  # the localizer refines hits in the original cells
+    localizer.index = index
+    return int(index.ntotal)
+
+
+def percentiles(ms: list[float]) -> dict[str, float]:
+    return {"p50_ms": float(np.percentile(ms, 50)), "p99_ms": float(np.percentile(ms, 99))}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--data", required=True)
+    parser.add_argument("--coarse", required=True)
+    parser.add_argument("--fine", required=True)
+    parser.add_argument("--min-cells", type=int, default=17000)
+    parser.add_argument("--queries", type=int, default=300)
+    parser.add_argument("--batch", type=int, default=256)
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--out", default="benchmarks/results/localize.json")
+    args = parser.parse_args()
+
+    start = time.perf_counter()
+    localizer = Localizer.load(args.data, args.coarse, args.fine, device=args.device)
+    load_s = time.perf_counter() - start
+    cells = grow_index(localizer, args.min_cells)
+    db = localizer.database
+    test = np.flatnonzero(
+        np.isin(
+            db.cell_scene[db.desc_cell],
+            [
+                db.scenes.index(s)
+                for s in json.loads((Path(args.data) / "splits.json").read_text())["test"]
+            ],
+        )
+    )
+    rng = np.random.default_rng(0)
+    chosen = rng.choice(test, min(args.queries + 10, len(test)), replace=False)
+    texts = [" ".join(str(h) for h in db.desc_hints[d]) for d in chosen]
+
+    single_full, single_coarse = [], []
+    for i, text in enumerate(texts):
+        t = time.perf_counter()
+        localizer.localize(text, k=10)
+        full = (time.perf_counter() - t) * 1000
+        t = time.perf_counter()
+        localizer.retrieve([parse_description(text, localizer.vocabulary)], 10)
+        coarse = (time.perf_counter() - t) * 1000
+        if i >= 10:
+            single_full.append(full)
+            single_coarse.append(coarse)
+
+    hints = [parse_description(t) for t in texts[: args.batch]]
+    t = time.perf_counter()
+    top, _ = localizer.retrieve(hints, 10)
+    coarse_qps = len(hints) / (time.perf_counter() - t)
+    t = time.perf_counter()
+    top, _ = localizer.retrieve(hints, 10)
+    localizer.refine(hints, top)
+    full_qps = len(hints) / (time.perf_counter() - t)
+
+    results = {
+        "device": args.device,
+        "machine": platform.processor() or platform.machine(),
+        "threads": torch.get_num_threads(),
+        "index_cells": cells,
+        "real_cells": localizer.num_cells,
+        "load_seconds": load_s,
+        "queries": len(single_full),
+        "single_coarse_fine": percentiles(single_full),
+        "single_coarse": percentiles(single_coarse),
+        "batch": args.batch,
+        "batch_coarse_qps": coarse_qps,
+        "batch_coarse_fine_qps": full_qps,
+    }
+    print(f"index: {cells} cells ({localizer.num_cells} real), load {load_s:.1f} s")
+    print("| stage | single p50 ms | single p99 ms | batch queries/s |")
+    print("|---|---|---|---|")
+    for name, single, qps in (
+        ("coarse", results["single_coarse"], coarse_qps),
+        ("coarse + fine (top-10)", results["single_coarse_fine"], full_qps),
+    ):
+        print(f"| {name} | {single['p50_ms']:.1f} | {single['p99_ms']:.1f} | {qps:.0f} |")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

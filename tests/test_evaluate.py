@@ -1,0 +1,112 @@
+import json
+
+import numpy as np
+import pytest
+
+from text2pos import config
+from text2pos.evaluation.evaluate import _nearest_in_cells, _with_truth_first
+from text2pos.evaluation.metrics import errors_m, match_precision_recall, recall_at
+from text2pos.evaluation.report import recall_table
+
+
+def test_recall_at_hand_case():
+    # 4 queries, 3 cells each, errors in metres
+    errors = np.array(
+        [
+            [3.0, 20.0, 20.0],  # top-1 within 5
+            [12.0, 4.0, 20.0],  # top-1 within 15, top-2 within 5
+            [np.inf, np.inf, 9.0],  # other scene twice, then within 10
+            [30.0, 30.0, 30.0],  # never
+        ]
+    )
+    r = recall_at(errors, (1, 2, 3), (5.0, 10.0, 15.0))
+    assert r["1"] == {"5": 0.25, "10": 0.25, "15": 0.5}
+    assert r["2"] == {"5": 0.5, "10": 0.5, "15": 0.5}
+    assert r["3"] == {"5": 0.5, "10": 0.75, "15": 0.75}
+
+
+def test_errors_count_other_scenes_as_misses():
+    estimates = np.array([[[0.0, 3.0], [4.0, 0.0]]])
+    truth = np.array([[0.0, 0.0]])
+    e = errors_m(estimates, truth, np.array([[True, False]]))
+    assert e[0, 0] == pytest.approx(3.0) and np.isinf(e[0, 1])
+    assert recall_at(e, (2,), (100.0,))["2"]["100"] == 1.0
+
+
+def test_match_precision_recall_hand_case():
+    predicted = np.array([[0, 1, -1, 2]])
+    truth = np.array([[0, 2, 1, -1]])
+    # one correct of three predicted, of three true
+    assert match_precision_recall(predicted, truth) == {
+        "precision": pytest.approx(1 / 3),
+        "recall": pytest.approx(1 / 3),
+    }
+
+
+def test_truth_first_and_nearest_point():
+    top = np.array([[4, 7, 9], [1, 2, 3]])
+    assert _with_truth_first(top, np.array([7, 5])).tolist() == [[7, 4, 9], [5, 1, 2]]
+
+    class Db:
+        cell_size = np.array([30.0, 30.0])
+        cell_center_w = np.array([[15.0, 15.0], [100.0, 15.0]])
+
+    truth = np.array([[10.0, 20.0]])
+    nearest = _nearest_in_cells(Db, np.array([[0, 1]]), truth)
+    assert nearest[0, 0].tolist() == [10.0, 20.0]  # inside: the truth itself
+    assert nearest[0, 1].tolist() == [85.0, 20.0]  # the nearest edge of the far cell
+
+
+def test_recall_table_layout():
+    table = recall_table({"fine": {"1": {"5": 0.1, "10": 0.2}, "5": {"5": 0.3, "10": 0.4}}})
+    assert table.splitlines()[0] == "| variant (recall within 5 m/10 m) | k=1 | k=5 |"
+    assert table.splitlines()[2] == "| fine | 0.10/0.20 | 0.30/0.40 |"
+
+
+@pytest.fixture(scope="module")
+def evaluation(tiny_data, tiny_models, tmp_path_factory):
+    from text2pos.evaluation import evaluate
+
+    coarse, fine = tiny_models
+    out = tmp_path_factory.mktemp("eval")
+    conf = config.replace(config.EvaluateConfig(), ablations=True, num_examples=1)
+    evaluate.main(conf, tiny_data, coarse, fine, "test", out)
+    return out
+
+
+def test_evaluate_writes_predictions_summaries_report_and_figures(evaluation):
+    summaries = json.loads((evaluation / "summaries.json").read_text())
+    assert summaries["split"] == "test" and summaries["num_queries"] > 0
+    expected = {"coarse", "fine", "coarse_oracle", "fine_oracle", "both_oracles"}
+    assert expected | {"coarse_random", "fine_random"} == set(summaries["recall"])
+    for by_k in summaries["recall"].values():
+        assert set(by_k) == {"1", "5", "10"}
+        for k in ("1", "5", "10"):
+            assert set(by_k[k]) == {"5", "10", "15"}
+            values = [by_k[k][e] for e in ("5", "10", "15")]
+            assert values == sorted(values)  # recall grows with the threshold
+        assert by_k["1"]["5"] <= by_k["5"]["5"] <= by_k["10"]["5"]  # ...and with k
+    with np.load(evaluation / "predictions.npz", allow_pickle=False) as p:
+        n = summaries["num_queries"]
+        assert p["top_cells"].shape == (n, 10) and p["fine_xy"].shape == (n, 10, 2)
+        # the summary is the recall of the exported errors
+        assert recall_at(p["fine_error_m"])["1"] == summaries["recall"]["fine"]["1"]
+    assert "| coarse |" in (evaluation / "report.md").read_text()
+    for figure in ("top3.png", "recall_vs_threshold.png"):
+        assert (evaluation / figure).stat().st_size > 10_000
+
+
+def test_oracles_reach_their_expected_values(evaluation):
+    s = json.loads((evaluation / "summaries.json").read_text())
+    recall, fine_stage = s["recall"], s["fine_stage"]
+    # both oracles: the true position itself
+    assert all(v == 1.0 for by_k in recall["both_oracles"].values() for v in by_k.values())
+    # the retrieval oracle at top-1 is the fine model in the ground-truth cell
+    assert recall["coarse_oracle"]["1"]["5"] == pytest.approx(fine_stage["fine"]["5"])
+    for k in ("1", "5", "10"):
+        for eps in ("5", "10", "15"):
+            # the fine oracle bounds every fine stage in the same cells
+            assert recall["fine_oracle"][k][eps] >= recall["fine"][k][eps]
+            assert recall["fine_oracle"][k][eps] >= recall["fine_random"][k][eps]
+    assert set(fine_stage) == {"cell_centre", "matched_mean", "fine", "matching"}
+    assert 0 <= fine_stage["matching"]["precision"] <= 1

@@ -1,0 +1,65 @@
+"""``text2pos demo``: the whole chain on the embedded default, in minutes on 2 CPU cores.
+
+small synthetic city -> dataset -> PointNet++ pretraining -> coarse and fine training
+(``best`` presets, fewer epochs) -> evaluation on the test split -> a picture of one query
+with its top-3 cells -> how to call ``localize`` on the result.
+"""
+
+from __future__ import annotations
+
+import shlex
+from pathlib import Path
+
+import numpy as np
+
+from text2pos import config
+from text2pos.config import EvaluateConfig
+
+# Reduced schedules: the point is the chain, not the figures (see the README for those).
+DEMO_PRETRAIN = config.replace(
+    config.PRETRAIN_PRESETS["paper"], epochs=4, max_objects=4000, rotations=2
+)
+DEMO_COARSE = config.replace(config.COARSE_PRESETS["best"], epochs=8)
+DEMO_FINE = config.replace(config.FINE_PRESETS["best"], epochs=6)
+
+
+def main(out: Path, workers: int = 2, device: str = "cpu") -> Path:
+    """Run the chain into ``out``; returns ``out/eval/summaries.json``."""
+    from text2pos.dataset import prepare
+    from text2pos.evaluation import evaluate, plots
+    from text2pos.localize import Localizer
+    from text2pos.synth import generate
+    from text2pos.training import coarse, fine, pretrain
+
+    out = Path(out)
+    city = generate.main(config.SYNTH_PRESETS["small"], out / "city")
+    data = prepare.main(config.PrepareConfig(), city, out / "data", workers=workers)
+    run = out / "run"
+    pointnet = pretrain.main(config.replace(DEMO_PRETRAIN, device=device), data, run)
+    coarse_path = coarse.main(config.replace(DEMO_COARSE, device=device), data, pointnet, run)
+    fine_path = fine.main(config.replace(DEMO_FINE, device=device), data, pointnet, run)
+    summaries = evaluate.main(
+        config.replace(EvaluateConfig(), device=device),
+        data,
+        coarse_path,
+        fine_path,
+        "test",
+        out / "eval",
+    )
+    localizer = Localizer.load(data, coarse_path, fine_path, split="test", device=device)
+    with np.load(summaries.parent / "predictions.npz", allow_pickle=False) as f:
+        predictions = {k: f[k] for k in f.files}
+    query = plots.pick_examples(predictions, 1, seed=0)[0]  # a success when there is one
+    picture = plots.top3_figure(data, localizer, predictions, [query], out / "query.png")
+    text = " ".join(str(h) for h in localizer.database.desc_hints[query])
+    command = (
+        f"text2pos localize --data {shlex.quote(str(data))} --coarse "
+        f"{shlex.quote(str(coarse_path))} --fine {shlex.quote(str(fine_path))} --k 3 "
+        f"{shlex.quote(text)}"
+    )
+    print(
+        f"\ncity (KITTI-360 layout): {city}\ndataset: {data}\nmodels: {run}\n"
+        f"evaluation: {summaries.parent}\none query with its top-3 cells: {picture}\n\n"
+        f"localize a description:\n  {command}"
+    )
+    return summaries

@@ -1,0 +1,205 @@
+"""``text2pos evaluate``: the pipeline on every description of a split.
+
+Predictions come first (``EVAL/predictions.npz``: per query the top-k cells, their scores,
+the coarse and fine estimates and their errors), then the scores
+(``EVAL/summaries.json``), the report in the paper's layout (``EVAL/report.md``) and the
+figures (``EVAL/top3.png``, ``EVAL/recall_vs_threshold.png``).
+
+Variants (recall at top-k within eps metres):
+- ``coarse``: the centre of each retrieved cell; ``fine``: the full pipeline.
+- with ``ablations``: ``coarse_oracle`` (the ground-truth cell ranked first, then the
+  model's ranking), ``fine_oracle`` (in each retrieved cell the point nearest the truth:
+  what ground-truth matches and offsets give, the truth itself in a cell that holds it),
+  ``both_oracles``, ``coarse_random`` (k distinct random cells of the split, fine model
+  in them) and ``fine_random`` (a uniform random position in each retrieved cell). Also
+  the paper's fine-stage ablation in the ground-truth cell (cell centre / mean of the
+  matched instances / matched + translation) and the hint-to-instance match precision and
+  recall.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from text2pos import config as config_module
+from text2pos.config import EvaluateConfig
+from text2pos.evaluation import plots
+from text2pos.evaluation.metrics import (
+    errors_m,
+    match_precision_recall,
+    recall_at,
+)
+from text2pos.evaluation.report import markdown_report
+from text2pos.localize import Localizer
+from text2pos.training.data import SplitData, description_hints
+
+
+def _nearest_in_cells(db: SplitData, cells: np.ndarray, truth_xy: np.ndarray) -> np.ndarray:
+    """The point of each cell's square (Q, K) nearest to the truth (Q, 2) -> (Q, K, 2)."""
+    half = db.cell_size[cells][..., None] / 2
+    center = db.cell_center_w[cells]
+    return np.clip(truth_xy[:, None, :], center - half, center + half)
+
+
+def _with_truth_first(top: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """Each row of ``top`` (Q, K) with the ground-truth cell moved (or put) first."""
+    out = np.empty_like(top)
+    for q, (row, t) in enumerate(zip(top, truth)):
+        rest = row[row != t]
+        out[q] = np.concatenate([[t], rest])[: top.shape[1]]
+    return out
+
+
+def predict(localizer: Localizer, conf: EvaluateConfig) -> dict[str, np.ndarray]:
+    """Top-k cells, scores and estimates of every description of the database's split."""
+    db = localizer.database
+    k = min(max(conf.top_k), db.num_cells)
+    top, scores, fine_xy = [], [], []
+    for i in tqdm(range(0, db.num_descriptions, conf.batch_size), desc="evaluate", unit="batch"):
+        hints, _ = description_hints(db, np.arange(i, min(i + conf.batch_size, len(db.desc_cell))))
+        cells, s = localizer.retrieve(hints, k)
+        top.append(cells)
+        scores.append(s)
+        fine_xy.append(localizer.refine(hints, cells))
+    top = np.concatenate(top)
+    truth_xy = db.desc_pose_w
+    same = db.cell_scene[top] == db.cell_scene[db.desc_cell][:, None]
+    coarse_xy = db.cell_center_w[top]
+    fine_xy = np.concatenate(fine_xy)
+    return {
+        "truth_xy": truth_xy,
+        "truth_cell": db.desc_cell,
+        "top_cells": top,
+        "scores": np.concatenate(scores),
+        "same_scene": same,
+        "coarse_xy": coarse_xy,
+        "fine_xy": fine_xy,
+        "coarse_error_m": errors_m(coarse_xy, truth_xy, same),
+        "fine_error_m": errors_m(fine_xy, truth_xy, same),
+    }
+
+
+def ablations(
+    localizer: Localizer, predictions: dict[str, np.ndarray], conf: EvaluateConfig
+) -> tuple[dict[str, np.ndarray], dict]:
+    """Errors (Q, K) of the oracle and random variants, and the fine-stage ablation."""
+    db = localizer.database
+    rng = np.random.default_rng(conf.seed)
+    truth_xy, truth = predictions["truth_xy"], predictions["truth_cell"]
+    top = predictions["top_cells"]
+    q, k = top.shape
+    desc_scene = db.cell_scene[truth][:, None]
+    hints_all = [[str(h) for h in row] for row in db.desc_hints]
+
+    def fine_in(cells: np.ndarray) -> np.ndarray:
+        out = []
+        for i in tqdm(range(0, q, conf.batch_size), desc="ablations", unit="batch", leave=False):
+            out.append(
+                localizer.refine(hints_all[i : i + conf.batch_size], cells[i : i + conf.batch_size])
+            )
+        return np.concatenate(out)
+
+    oracle_cells = _with_truth_first(top, truth)
+    oracle_same = db.cell_scene[oracle_cells] == desc_scene
+    random_cells = np.stack([rng.choice(db.num_cells, k, replace=False) for _ in range(q)])
+    random_same = db.cell_scene[random_cells] == desc_scene
+    half = db.cell_size[top][..., None] / 2
+    uniform = db.cell_center_w[top] + rng.uniform(-1, 1, size=(q, k, 2)) * half
+    errors = {
+        "coarse_oracle": errors_m(fine_in(oracle_cells), truth_xy, oracle_same),
+        "fine_oracle": errors_m(
+            _nearest_in_cells(db, top, truth_xy), truth_xy, predictions["same_scene"]
+        ),
+        "both_oracles": errors_m(
+            _nearest_in_cells(db, oracle_cells, truth_xy), truth_xy, oracle_same
+        ),
+        "coarse_random": errors_m(fine_in(random_cells), truth_xy, random_same),
+        "fine_random": errors_m(uniform, truth_xy, predictions["same_scene"]),
+    }
+    return errors, fine_stage(localizer, hints_all, conf) if localizer.fine else None
+
+
+def fine_stage(localizer: Localizer, hints: list[list[str]], conf: EvaluateConfig) -> dict:
+    """The paper's fine-stage ablation: the ground-truth cell given, the share of queries
+    within each threshold for the cell centre, the mean of the matched instances and the
+    full fine estimate; and the match precision and recall of the matcher."""
+    db = localizer.database
+    truth_xy = db.desc_pose_w
+    parts: dict[str, list] = {}
+    for i in range(0, db.num_descriptions, conf.batch_size):
+        d = np.arange(i, min(i + conf.batch_size, db.num_descriptions))
+        out = localizer.fine_outputs([hints[j] for j in d], db.desc_cell[d][:, None])
+        for key, value in out.items():
+            parts.setdefault(key, []).append(value[:, 0])
+    out = {key: np.concatenate(v) for key, v in parts.items()}
+    centre = db.cell_center_w[db.desc_cell]
+    estimates = {"cell_centre": centre, "fine": out["xy"]}
+    if "matches" in out:
+        estimates["matched_mean"] = out["matched_mean_xy"]
+    result: dict = {}
+    for name, xy in estimates.items():
+        distance = np.linalg.norm(xy - truth_xy, axis=-1)
+        result[name] = {
+            str(int(e)) if float(e).is_integer() else str(e): float((distance < e).mean())
+            for e in conf.fine_thresholds_m
+        }
+    if "matches" in out:
+        # ground truth as positions in the rows the model saw
+        start = db.cell_offsets[db.desc_cell][:, None]
+        truth_rows = np.where(db.desc_hint_cell_object >= 0, start + db.desc_hint_cell_object, -2)
+        rows = out["rows"]
+        truth_pos = np.full(truth_rows.shape, -1)
+        for h in range(truth_rows.shape[1]):
+            hit = rows == truth_rows[:, h : h + 1]
+            truth_pos[:, h] = np.where(hit.any(1), hit.argmax(1), -1)
+        result["matching"] = match_precision_recall(out["matches"], truth_pos)
+    return result
+
+
+def main(
+    conf: EvaluateConfig, data: Path, coarse: Path, fine: Path | None, split: str, out: Path
+) -> Path:
+    """Evaluate and write ``out/summaries.json`` (and the files above); returns its path."""
+    out = Path(out)
+    localizer = Localizer.load(data, coarse, fine, split=split, device=conf.device)
+    predictions = predict(localizer, conf)
+    extra_errors, fine_ablation = ({}, None)
+    if conf.ablations:
+        extra_errors, fine_ablation = ablations(localizer, predictions, conf)
+    out.mkdir(parents=True, exist_ok=True)
+    arrays = {**predictions, **{f"{k}_error_m": v for k, v in extra_errors.items()}}
+    tmp = out / "predictions.tmp.npz"
+    np.savez_compressed(tmp, **arrays)
+    tmp.replace(out / "predictions.npz")
+    recall = {
+        "coarse": recall_at(predictions["coarse_error_m"], conf.top_k, conf.thresholds_m),
+        "fine": recall_at(predictions["fine_error_m"], conf.top_k, conf.thresholds_m),
+    }
+    for name, errors in extra_errors.items():
+        recall[name] = recall_at(errors, conf.top_k, conf.thresholds_m)
+    summaries = {
+        "split": split,
+        "num_queries": int(len(predictions["truth_xy"])),
+        "num_cells": int(localizer.num_cells),
+        "recall": recall,
+        "coarse": str(coarse),
+        "fine": None if fine is None else str(fine),
+    }
+    if fine_ablation is not None:
+        summaries["fine_stage"] = fine_ablation
+    config_module.save(conf, out / "evaluate_config.json")
+    report = markdown_report(summaries)
+    (out / "report.tmp.md").write_text(report)
+    (out / "report.tmp.md").replace(out / "report.md")
+    plots.recall_vs_threshold(predictions, conf.top_k, out / "recall_vs_threshold.png")
+    examples = plots.pick_examples(predictions, conf.num_examples, conf.seed)
+    plots.top3_figure(Path(data), localizer, predictions, examples, out / "top3.png")
+    tmp = out / "summaries.json.tmp"
+    tmp.write_text(json.dumps(summaries, indent=2) + "\n")  # keys in the paper's order
+    tmp.replace(out / "summaries.json")
+    print(report)
+    return out / "summaries.json"

@@ -1,0 +1,45 @@
+"""Localization recall (Text2Pos Sec. 5): the share of queries whose best estimate among
+the top-k cells lies within eps metres (xy) of the true position."""
+
+from __future__ import annotations
+
+import numpy as np
+
+TOP_K: tuple[int, ...] = (1, 5, 10)
+THRESHOLDS_M: tuple[float, ...] = (5.0, 10.0, 15.0)
+FINE_THRESHOLDS_M: tuple[float, ...] = (2.0, 5.0, 10.0)
+
+
+def errors_m(estimates_xy: np.ndarray, truth_xy: np.ndarray, same_scene: np.ndarray) -> np.ndarray:
+    """xy distances (Q, K) of estimates (Q, K, 2) to the truth (Q, 2); ``inf`` where the
+    estimate lies in another scene than the query (a miss at every threshold)."""
+    distance = np.linalg.norm(estimates_xy - truth_xy[:, None, :], axis=-1)
+    return np.where(same_scene, distance, np.inf)
+
+
+def recall_at(
+    errors: np.ndarray,
+    top_k: tuple[int, ...] = TOP_K,
+    thresholds_m: tuple[float, ...] = THRESHOLDS_M,
+) -> dict[str, dict[str, float]]:
+    """``{k: {eps: recall}}`` (keys as strings, e.g. ``"1"`` and ``"5"``) from errors (Q, K),
+    ranked best cell first."""
+    out = {}
+    for k in top_k:
+        best = errors[:, :k].min(axis=1)
+        out[str(k)] = {_eps_key(e): float((best < e).mean()) for e in thresholds_m}
+    return out
+
+
+def _eps_key(eps: float) -> str:
+    return str(int(eps)) if float(eps).is_integer() else str(eps)
+
+
+def match_precision_recall(predicted: np.ndarray, truth: np.ndarray) -> dict[str, float]:
+    """Hint-to-instance matching: predicted and true instance per hint (..., H), -1 for
+    none. Precision: correct matches over predicted matches; recall: over true matches."""
+    correct = ((predicted == truth) & (predicted >= 0)).sum()
+    return {
+        "precision": float(correct / max((predicted >= 0).sum(), 1)),
+        "recall": float(correct / max((truth >= 0).sum(), 1)),
+    }

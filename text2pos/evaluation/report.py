@@ -1,0 +1,56 @@
+"""The evaluation summary as Markdown tables in the paper's layout."""
+
+from __future__ import annotations
+
+
+def _cell(values: dict[str, float]) -> str:
+    return "/".join(f"{v:.2f}" for v in values.values())
+
+
+def recall_table(recall: dict[str, dict[str, dict[str, float]]]) -> str:
+    """Rows: variants; columns: top-k; each cell the recall within each threshold."""
+    first = next(iter(recall.values()))
+    ks = list(first)
+    eps = "/".join(f"{e} m" for e in first[ks[0]])
+    lines = [
+        f"| variant (recall within {eps}) | " + " | ".join(f"k={k}" for k in ks) + " |",
+        "|---|" + "---|" * len(ks),
+    ]
+    for name, by_k in recall.items():
+        lines.append(f"| {name} | " + " | ".join(_cell(by_k[k]) for k in ks) + " |")
+    return "\n".join(lines)
+
+
+def markdown_report(summaries: dict) -> str:
+    parts = [
+        f"# Localization recall: {summaries['split']} split, {summaries['num_queries']} "
+        f"queries, {summaries['num_cells']} cells\n",
+        recall_table(summaries["recall"]),
+    ]
+    fine_stage = summaries.get("fine_stage")
+    if fine_stage:
+        names = [n for n in ("cell_centre", "matched_mean", "fine") if n in fine_stage]
+        eps = list(fine_stage[names[0]])
+        parts += [
+            "\n## Fine stage in the ground-truth cell (share within "
+            + "/".join(f"{e} m" for e in eps)
+            + ")\n",
+            "| estimate | " + " | ".join(f"{e} m" for e in eps) + " |",
+            "|---|" + "---|" * len(eps),
+        ]
+        labels = {
+            "cell_centre": "cell centre",
+            "matched_mean": "mean of matched instances",
+            "fine": "fine model",
+        }
+        for n in names:
+            parts.append(
+                f"| {labels[n]} | " + " | ".join(f"{fine_stage[n][e]:.2f}" for e in eps) + " |"
+            )
+        if "matching" in fine_stage:
+            m = fine_stage["matching"]
+            parts.append(
+                f"\nHint-to-instance matching: precision {m['precision']:.2f}, "
+                f"recall {m['recall']:.2f}"
+            )
+    return "\n".join(parts) + "\n"

@@ -1,0 +1,318 @@
+"""Localize a description in a prepared map: the coarse model ranks the cells (faiss inner
+product over unit embeddings), the fine model places the position in each retrieved cell.
+
+>>> localizer = Localizer.load(DATA, "run/coarse.pt", "run/fine.pt")
+>>> answers = localizer.localize("The pose is west of a dark-green vegetation. ...", k=10)
+>>> answers[0].xy, answers[0].cell_id, answers[0].score
+
+The cell embeddings are computed once per (model, dataset) and saved beside the coarse
+checkpoint (``RUN/cell_index/``); they are rebuilt when the checkpoint, the PointNet++
+checkpoint or a scene's cells change.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from text2pos import config as config_module
+from text2pos.config import CoarseConfig, FineConfig
+from text2pos.dataset import schema
+from text2pos.errors import InputError
+from text2pos.labels import CLASS_NAMES, named_class
+from text2pos.models.coarse import CoarseModel
+from text2pos.models.fine import FineModel
+from text2pos.models.text import tokenize
+from text2pos.training.checkpoint import load_checkpoint
+from text2pos.training.coarse import embed_cells
+from text2pos.training.data import SplitData, TextInputs, load_scenes, object_batch
+from text2pos.training.features import file_digest, read_sentence_cache
+from text2pos.training.fine import inference_rows
+from text2pos.training.loop import to_device
+
+MAX_CHARACTERS = 2000
+MAX_HINTS = 32
+MAX_K = 100
+
+
+@dataclass(frozen=True)
+class Answer:
+    """One ranked answer: world position (metres), the cell it lies in, the cell's score
+    (cosine similarity of description and cell, in [-1, 1])."""
+
+    rank: int
+    x: float
+    y: float
+    scene: str
+    cell_id: str
+    cell_index: int
+    score: float
+
+    @property
+    def xy(self) -> tuple[float, float]:
+        return (self.x, self.y)
+
+
+def parse_description(text: str, vocabulary: list[str] | None = None) -> list[str]:
+    """The hints of a description: its sentences, each naming an object class.
+
+    Raises ``InputError`` for a non-string or empty text, a text over ``MAX_CHARACTERS``
+    or ``MAX_HINTS`` sentences, a sentence that names no object class, and (with a
+    vocabulary) words the model never saw in training.
+    """
+    if not isinstance(text, str):
+        raise InputError(f"description: expected text, got {type(text).__name__}")
+    if len(text) > MAX_CHARACTERS:
+        raise InputError(f"description: {len(text)} characters, at most {MAX_CHARACTERS}")
+    sentences = [s.strip() for s in re.split(r"[.!?;\n]+", text) if s.strip()]
+    if not sentences:
+        raise InputError("description: empty text, give hints like 'The pose is west of a pole.'")
+    if len(sentences) > MAX_HINTS:
+        raise InputError(f"description: {len(sentences)} sentences, at most {MAX_HINTS}")
+    hints = [" ".join(s.split()) + "." for s in sentences]
+    for i, hint in enumerate(hints):
+        if named_class(hint) == 0:
+            raise InputError(
+                f"description: sentence {i + 1} ({hint!r}) names no object class; known: "
+                + ", ".join(CLASS_NAMES[1:])
+            )
+    if vocabulary is not None:
+        known = set(vocabulary)
+        unknown = sorted({w for h in hints for w in tokenize(h) if w not in known})
+        if unknown:
+            raise InputError(
+                "description: unknown word(s) "
+                + ", ".join(repr(w) for w in unknown)
+                + "; describe objects as 'The pose is <north|east|south|west|on-top> of a "
+                "<colour> <class>.'"
+            )
+    return hints
+
+
+def _load_model(path: Path, kind: str, device: str):
+    """The model of a coarse or fine checkpoint, its text inputs and the checkpoint extras."""
+    payload = load_checkpoint(path, kind)
+    extra = payload["extra"]
+    if kind == "coarse":
+        conf = config_module.from_dict(CoarseConfig, payload["config"])
+        model = CoarseModel(conf.model, len(extra["vocabulary"]), extra["feature_dim"])
+    else:
+        conf = config_module.from_dict(FineConfig, payload["config"])
+        model = FineModel(conf.model, len(extra["vocabulary"]), extra["feature_dim"])
+    try:
+        model.load_state_dict(payload["state_dict"])
+    except RuntimeError as error:
+        raise InputError(f"{path}: weights do not fit its config ({error})") from None
+    text = TextInputs(conf.model.text_encoder, extra["vocabulary"])
+    if text.kind == "sentence":  # the training run's embeddings of the training hints
+        text.embeddings.update(read_sentence_cache(path.parent / "sentence_embeddings.npz"))
+    return model.to(device).eval(), text, extra
+
+
+def _pointnet_of(checkpoint: Path, extra: dict) -> Path:
+    """The PointNet++ checkpoint a coarse/fine run was trained with: as recorded (relative
+    to the run folder), else ``pointnet.pt`` beside it."""
+    candidates = [checkpoint.parent / extra["pointnet"]] if "pointnet" in extra else []
+    candidates.append(checkpoint.parent / "pointnet.pt")
+    for path in candidates:
+        if path.is_file():
+            return path
+    raise InputError(
+        f"{checkpoint}: its PointNet++ checkpoint is not at "
+        + " or ".join(str(c) for c in candidates)
+        + "; pass pointnet=..."
+    )
+
+
+class Localizer:
+    """Coarse retrieval over a cell database and fine refinement inside the retrieved cells."""
+
+    def __init__(
+        self,
+        database: SplitData,
+        coarse: CoarseModel,
+        coarse_text: TextInputs,
+        cell_embeddings: np.ndarray,
+        cell_ids: np.ndarray,
+        fine: FineModel | None = None,
+        fine_text: TextInputs | None = None,
+        device: str = "cpu",
+    ) -> None:
+        import faiss
+
+        self.database, self.device = database, device
+        self.coarse, self.coarse_text = coarse, coarse_text
+        self.fine, self.fine_text = fine, fine_text
+        self.vocabulary = coarse_text.vocabulary
+        self.cell_embeddings, self.cell_ids = cell_embeddings, cell_ids
+        self.index = faiss.IndexFlatIP(cell_embeddings.shape[1])
+        self.index.add(cell_embeddings)
+
+    @classmethod
+    def load(
+        cls,
+        data: Path,
+        coarse: Path,
+        fine: Path | None = None,
+        split: str | None = None,
+        device: str = "cpu",
+        pointnet: Path | None = None,
+    ) -> Localizer:
+        """Models and the cell database of ``data`` (all scenes, or one split's)."""
+        data, coarse = Path(data), Path(coarse)
+        splits = schema.read_splits(data)
+        if split is None:
+            scenes = [s for name in ("train", "val", "test") for s in splits.get(name, [])]
+        elif split in splits and splits[split]:
+            scenes = list(splits[split])
+        else:
+            raise InputError(f"{data}: no split {split!r}; it has {', '.join(splits)}")
+        coarse_model, coarse_text, coarse_extra = _load_model(coarse, "coarse", device)
+        pointnet = Path(pointnet) if pointnet else _pointnet_of(coarse, coarse_extra)
+        database = load_scenes(data, scenes, pointnet, device, rotations=1)
+        fine_model, fine_text = None, None
+        if fine is not None:
+            fine_model, fine_text, fine_extra = _load_model(Path(fine), "fine", device)
+            if fine_extra["feature_dim"] != coarse_extra["feature_dim"]:
+                raise InputError(f"{fine}: trained on other PointNet++ features than {coarse}")
+        embeddings = cell_index(data, scenes, coarse, pointnet, coarse_model, database, device)
+        cell_ids = np.concatenate(
+            [schema.load_npz(schema.scene_dir(data, s) / "cells.npz")["cell_id"] for s in scenes]
+        )
+        return cls(
+            database, coarse_model, coarse_text, embeddings, cell_ids, fine_model, fine_text, device
+        )
+
+    @property
+    def num_cells(self) -> int:
+        return self.database.num_cells
+
+    @torch.no_grad()
+    def embed_descriptions(self, hints: list[list[str]]) -> np.ndarray:
+        """Unit embeddings (Q, D) float32 of Q descriptions (lists of hints)."""
+        text = to_device(self.coarse_text(hints), self.device)
+        return self.coarse.encode_text(text).cpu().numpy().astype(np.float32)
+
+    def retrieve(self, hints: list[list[str]], k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Top-k cells (Q, k) and their scores (Q, k) for Q descriptions (lists of hints)."""
+        scores, cells = self.index.search(self.embed_descriptions(hints), k)
+        return cells, scores
+
+    def refine(self, hints: list[list[str]], cells: np.ndarray) -> np.ndarray:
+        """World positions (Q, k, 2) of Q descriptions in each of their k cells (Q, k): the
+        fine model's, or the cell centres without a fine model."""
+        if self.fine is None:
+            return self.database.cell_center_w[cells]
+        return self.fine_outputs(hints, cells)["xy"]
+
+    @torch.no_grad()
+    def fine_outputs(
+        self, hints: list[list[str]], cells: np.ndarray, batch: int = 512
+    ) -> dict[str, np.ndarray]:
+        """The fine model in each of the k cells (Q, k) of Q descriptions of H hints.
+
+        Returns ``xy`` (Q, k, 2) world positions, ``rows`` (Q, k, N) the object rows it saw
+        (-1: padding), and for the matcher ``matches`` (Q, k, H) (positions in ``rows``,
+        -1: none) and ``matched_mean_xy`` (Q, k, 2), the mean centre of the matched
+        instances (the cell centre when nothing matched)."""
+        db, n = self.database, self.fine.conf.max_instances
+        q, k = cells.shape
+        h = len(hints[0]) if hints else 0
+        xy, mean_xy = np.zeros((q, k, 2)), np.zeros((q, k, 2))
+        rows_out = np.full((q, k, n), -1, np.int64)
+        matches = np.full((q, k, h), -1, np.int64)
+        step = max(1, batch // k)
+        for i in range(0, q, step):
+            part = slice(i, i + step)
+            c = cells[part].reshape(-1)
+            hint_rows = [row for row in hints[part] for _ in range(k)]
+            rows = inference_rows(db, c, hint_rows, n)
+            objects = object_batch(db, rows)
+            out = self.fine(
+                to_device(self.fine_text(hints[part]), self.device),
+                to_device(objects, self.device),
+                repeats=k,
+            )
+            corner = db.cell_center_w[c] - db.cell_size[c, None] / 2
+            size = db.cell_size[c, None]
+            xy[part] = (corner + out["position"].cpu().numpy() * size).reshape(-1, k, 2)
+            for j, r in enumerate(rows):
+                rows_out[i + j // k, j % k, : len(r)] = r
+            if "matches" in out:
+                m = out["matches"].cpu().numpy()
+                matches[part] = m.reshape(-1, k, h)
+                centers = objects["center"][..., :2].numpy()
+                picked = np.take_along_axis(centers, np.maximum(m, 0)[..., None], axis=1)
+                count = (m >= 0).sum(1, keepdims=True)
+                mean = np.where(
+                    count > 0, (picked * (m >= 0)[..., None]).sum(1) / np.maximum(count, 1), 0.5
+                )
+                mean_xy[part] = (corner + mean * size).reshape(-1, k, 2)
+        result = {"xy": xy, "rows": rows_out}
+        if self.fine.conf.kind == "matcher":
+            result["matches"] = matches
+            result["matched_mean_xy"] = mean_xy
+        return result
+
+    def localize(self, text: str, k: int = 10) -> list[Answer]:
+        """The k best answers for a description, best first."""
+        if (
+            isinstance(k, bool)
+            or not isinstance(k, int)
+            or not 1 <= k <= min(MAX_K, self.num_cells)
+        ):
+            raise InputError(f"k: {k!r} is not a whole number in 1..{min(MAX_K, self.num_cells)}")
+        hints = parse_description(text, self.vocabulary)
+        cells, scores = self.retrieve([hints], k)
+        positions = self.refine([hints], cells)
+        return [
+            Answer(
+                rank=r + 1,
+                x=float(positions[0, r, 0]),
+                y=float(positions[0, r, 1]),
+                scene=self.database.scenes[self.database.cell_scene[c]],
+                cell_id=str(self.cell_ids[c]),
+                cell_index=int(c),
+                score=float(scores[0, r]),
+            )
+            for r, c in enumerate(cells[0])
+        ]
+
+
+def cell_index(
+    data: Path,
+    scenes: list[str],
+    coarse: Path,
+    pointnet: Path,
+    model: CoarseModel,
+    database: SplitData,
+    device: str,
+) -> np.ndarray:
+    """Unit cell embeddings (C, D) float32 of ``database``, cached beside the checkpoint."""
+    digest = hashlib.blake2b(digest_size=16)
+    for part in [file_digest(coarse), file_digest(pointnet)] + [
+        file_digest(schema.scene_dir(data, s) / "cells.npz") for s in scenes
+    ]:
+        digest.update(part.encode())
+    source = digest.hexdigest()
+    name = hashlib.blake2b(
+        (os.path.abspath(data) + "\n" + "\n".join(scenes)).encode(), digest_size=8
+    ).hexdigest()
+    folder = coarse.parent / "cell_index"
+    path = folder / f"{name}.npz"
+    if path.is_file():
+        with np.load(path, allow_pickle=False) as f:
+            if str(f["source"]) == source:
+                return f["embeddings"]
+    embeddings = embed_cells(model, database, device).numpy().astype(np.float32)
+    folder.mkdir(exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez(tmp, source=np.asarray(source), embeddings=embeddings)
+    tmp.replace(path)
+    return embeddings

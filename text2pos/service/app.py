@@ -1,0 +1,190 @@
+"""``text2pos serve``: FastAPI app over a loaded ``Localizer``.
+
+- ``POST /localize`` ``{"text": "...", "k": 10}``: the top-k answers (world xy, cell id and
+  box, score) and the hints as parsed;
+- ``GET /maps``: the districts and their extents; ``GET /maps/{scene}/points``: a
+  subsample of a district's points with their classes, for the page's map;
+- ``GET /examples``: a few descriptions of the map to try; ``GET /health``;
+- ``GET /``: the web page (all assets served by the app, nothing from the internet);
+  OpenAPI docs at ``/docs``.
+
+Bad requests get a 4xx with ``{"error": "..."}``: invalid JSON or UTF-8, wrong types, an
+empty, unrecognisable or too long text, k out of range, a body over ``MAX_BODY_BYTES``.
+Models and the faiss index are loaded once; requests are served one at a time by the
+localizer (a lock), so concurrent requests never share half-updated state.
+"""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import numpy as np
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import FileResponse, JSONResponse
+from fastapi.staticfiles import StaticFiles
+from pydantic import BaseModel, ConfigDict, Field
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from text2pos.dataset import schema
+from text2pos.dataset.plot import CLASS_COLORS
+from text2pos.errors import InputError
+from text2pos.labels import CLASS_NAMES
+from text2pos.localize import MAX_CHARACTERS, MAX_K, Localizer, parse_description
+
+STATIC = Path(__file__).parent / "static"
+MAX_BODY_BYTES = 16_384
+
+
+class LocalizeRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+    text: str = Field(max_length=MAX_CHARACTERS, description="the description")
+    k: int = Field(default=10, ge=1, le=MAX_K, description="answers to return")
+
+
+class AnswerOut(BaseModel):
+    rank: int
+    x: float
+    y: float
+    scene: str
+    cell_id: str
+    score: float
+    box: list[float] = Field(description="the cell: x0, y0, x1, y1 (metres)")
+
+
+class LocalizeResponse(BaseModel):
+    hints: list[str]
+    answers: list[AnswerOut]
+
+
+def _error(status: int, message: str) -> JSONResponse:
+    return JSONResponse({"error": message}, status_code=status)
+
+
+def _validation_message(error: RequestValidationError) -> str:
+    parts = []
+    for e in error.errors():
+        where = ".".join(str(p) for p in e.get("loc", ()) if p != "body") or "body"
+        parts.append(f"{where}: {e.get('msg', 'invalid')}")
+    return "; ".join(parts) or "invalid request"
+
+
+def create_app(localizer: Localizer, data: Path, max_points: int = 60_000) -> FastAPI:
+    """The app over a loaded localizer and its dataset folder (for the map points)."""
+    app = FastAPI(
+        title="text2pos",
+        description="Where am I? Localize a description of the surroundings in a city map.",
+    )
+    lock = threading.Lock()
+    db = localizer.database
+    points_cache: dict[str, dict] = {}
+    maps = []
+    for s, scene in enumerate(db.scenes):
+        cells = db.cell_scene == s
+        half = db.cell_size[cells, None] / 2
+        lo = (db.cell_center_w[cells] - half).min(0)
+        hi = (db.cell_center_w[cells] + half).max(0)
+        maps.append(
+            {
+                "scene": scene,
+                "extent": [float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])],
+                "num_cells": int(cells.sum()),
+            }
+        )
+    rng = np.random.default_rng(0)
+    examples = [
+        " ".join(str(h) for h in db.desc_hints[d])
+        for d in rng.choice(db.num_descriptions, min(6, db.num_descriptions), replace=False)
+    ]
+
+    @app.middleware("http")
+    async def limit_body(request: Request, call_next):
+        length = request.headers.get("content-length")
+        if length is not None and (not length.isdigit() or int(length) > MAX_BODY_BYTES):
+            return _error(413, f"request body over {MAX_BODY_BYTES} bytes")
+        return await call_next(request)
+
+    @app.exception_handler(RequestValidationError)
+    async def invalid_request(request: Request, error: RequestValidationError):
+        return _error(422, _validation_message(error))
+
+    @app.exception_handler(StarletteHTTPException)
+    async def http_error(request: Request, error: StarletteHTTPException):
+        return _error(error.status_code, str(error.detail))
+
+    @app.exception_handler(InputError)
+    async def bad_input(request: Request, error: InputError):
+        return _error(400, str(error))
+
+    @app.get("/", include_in_schema=False)
+    def page() -> FileResponse:
+        return FileResponse(STATIC / "index.html")
+
+    app.mount("/static", StaticFiles(directory=STATIC), name="static")
+
+    @app.get("/health")
+    def health() -> dict:
+        return {"status": "ok", "cells": localizer.num_cells, "scenes": len(db.scenes)}
+
+    @app.get("/maps")
+    def list_maps() -> dict:
+        return {"maps": maps}
+
+    @app.get("/maps/{scene}/points")
+    def map_points(scene: str) -> dict:
+        if scene not in db.scenes:
+            return _error(404, f"no map {scene!r}; see /maps")
+        if scene not in points_cache:
+            points_cache[scene] = _points(data, scene, max_points)
+        return points_cache[scene]
+
+    @app.get("/examples")
+    def list_examples() -> dict:
+        return {"examples": examples}
+
+    @app.post("/localize", response_model=LocalizeResponse)
+    def localize(request: LocalizeRequest) -> LocalizeResponse:
+        hints = parse_description(request.text, localizer.vocabulary)
+        if request.k > localizer.num_cells:
+            raise InputError(f"k: {request.k} is more than the {localizer.num_cells} cells")
+        with lock:
+            answers = localizer.localize(request.text, k=request.k)
+        out = []
+        for a in answers:
+            center, half = db.cell_center_w[a.cell_index], db.cell_size[a.cell_index] / 2
+            box = [center[0] - half, center[1] - half, center[0] + half, center[1] + half]
+            out.append(
+                AnswerOut(
+                    rank=a.rank,
+                    x=a.x,
+                    y=a.y,
+                    scene=a.scene,
+                    cell_id=a.cell_id,
+                    score=a.score,
+                    box=[float(v) for v in box],
+                )
+            )
+        return LocalizeResponse(hints=hints, answers=out)
+
+    return app
+
+
+def _points(data: Path, scene: str, max_points: int) -> dict:
+    """A seeded subsample of the district's object points: x, y (decimetres, as integers
+    to keep the JSON small) and class index, with the class names and colours."""
+    objects = schema.load_npz(schema.scene_dir(data, scene) / "objects.npz")
+    xyz, offsets = objects["xyz"], objects["offsets"]
+    point_class = np.repeat(objects["class_index"], np.diff(offsets))
+    rng = np.random.default_rng(0)
+    pick = np.sort(rng.choice(len(xyz), min(max_points, len(xyz)), replace=False))
+    present = sorted({int(c) for c in np.unique(point_class[pick])})
+    return {
+        "scene": scene,
+        "x_dm": np.round(xyz[pick, 0] * 10).astype(np.int64).tolist(),
+        "y_dm": np.round(xyz[pick, 1] * 10).astype(np.int64).tolist(),
+        "class_index": point_class[pick].astype(int).tolist(),
+        "classes": {str(c): CLASS_NAMES[c] for c in present},
+        "colors": {str(c): CLASS_COLORS.get(CLASS_NAMES[c], "#000000") for c in present},
+    }

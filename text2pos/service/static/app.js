@@ -1,0 +1,182 @@
+// The text2pos page: a canvas map of one district (points coloured by class), pan and
+// zoom, the answers of POST /localize drawn as ranked markers with the top-3 cells framed.
+"use strict";
+const $ = (id) => document.getElementById(id);
+const canvas = $("canvas");
+const ctx = canvas.getContext("2d");
+const state = { maps: [], map: null, points: null, view: null, answers: [], drag: null };
+
+async function getJSON(url, options) {
+  const response = await fetch(url, options);
+  const body = await response.json().catch(() => ({ error: `HTTP ${response.status}` }));
+  if (!response.ok) throw new Error(body.error || `HTTP ${response.status}`);
+  return body;
+}
+
+function fit() {
+  const [x0, y0, x1, y1] = state.map.extent;
+  const scale = Math.min(canvas.width / (x1 - x0), canvas.height / (y1 - y0)) * 0.95;
+  state.view = { scale, cx: (x0 + x1) / 2, cy: (y0 + y1) / 2 };
+}
+
+function toScreen(x, y) {
+  const v = state.view;
+  return [canvas.width / 2 + (x - v.cx) * v.scale, canvas.height / 2 - (y - v.cy) * v.scale];
+}
+
+function draw() {
+  ctx.clearRect(0, 0, canvas.width, canvas.height);
+  if (!state.points || !state.view) return;
+  const p = state.points;
+  const size = Math.max(1, Math.min(3, state.view.scale * 0.4));
+  for (let i = 0; i < p.x_dm.length; i++) {
+    const [sx, sy] = toScreen(p.x_dm[i] / 10, p.y_dm[i] / 10);
+    if (sx < 0 || sy < 0 || sx > canvas.width || sy > canvas.height) continue;
+    ctx.fillStyle = p.colors[p.class_index[i]];
+    ctx.fillRect(sx, sy, size, size);
+  }
+  const here = state.answers.filter((a) => a.scene === state.map.scene);
+  here.filter((a) => a.rank <= 3).forEach((a) => {
+    const [x0, y0] = toScreen(a.box[0], a.box[3]);
+    const [x1, y1] = toScreen(a.box[2], a.box[1]);
+    ctx.strokeStyle = a.rank === 1 ? "#d50000" : "#ff6d00";
+    ctx.lineWidth = a.rank === 1 ? 3 : 2;
+    ctx.setLineDash(a.rank === 1 ? [] : [6, 4]);
+    ctx.strokeRect(x0, y0, x1 - x0, y1 - y0);
+  });
+  ctx.setLineDash([]);
+  const best = state.answers.length ? state.answers[0].score : 1;
+  [...here].reverse().forEach((a) => {
+    const [sx, sy] = toScreen(a.x, a.y);
+    const radius = a.rank === 1 ? 13 : 9;
+    ctx.globalAlpha = Math.max(0.35, 1 - (best - a.score) * 4);
+    ctx.beginPath();
+    ctx.arc(sx, sy, radius, 0, 2 * Math.PI);
+    ctx.fillStyle = a.rank === 1 ? "#d50000" : "#1565c0";
+    ctx.fill();
+    ctx.strokeStyle = "white";
+    ctx.lineWidth = 2;
+    ctx.stroke();
+    ctx.globalAlpha = 1;
+    ctx.fillStyle = "white";
+    ctx.font = `bold ${a.rank === 1 ? 13 : 11}px sans-serif`;
+    ctx.textAlign = "center";
+    ctx.textBaseline = "middle";
+    ctx.fillText(String(a.rank), sx, sy + 0.5);
+  });
+}
+
+async function showMap(scene) {
+  state.map = state.maps.find((m) => m.scene === scene);
+  $("map").value = scene;
+  state.points = await getJSON(`/maps/${encodeURIComponent(scene)}/points`);
+  fit();
+  legend();
+  draw();
+}
+
+function legend() {
+  const box = $("legend");
+  box.innerHTML = "";
+  Object.entries(state.points.classes).forEach(([index, name]) => {
+    const item = document.createElement("span");
+    item.style.setProperty("--c", state.points.colors[index]);
+    item.textContent = name;
+    box.appendChild(item);
+  });
+}
+
+function status(text, error = false) {
+  $("status").textContent = text;
+  $("status").className = error ? "error" : "";
+}
+
+async function submit() {
+  const text = $("text").value;
+  status("localizing…");
+  try {
+    const result = await getJSON("/localize", {
+      method: "POST",
+      headers: { "Content-Type": "application/json" },
+      body: JSON.stringify({ text, k: Number($("k").value) }),
+    });
+    state.answers = result.answers;
+    listAnswers();
+    const top = result.answers[0];
+    if (top.scene !== state.map.scene) await showMap(top.scene);
+    state.view = { ...state.view, cx: top.x, cy: top.y, scale: Math.max(state.view.scale, 4) };
+    const second = result.answers[1];
+    const margin = second ? ` (next best ${second.score.toFixed(3)})` : "";
+    status(
+      `Best guess: x ${top.x.toFixed(1)} m, y ${top.y.toFixed(1)} m in ${top.scene}, ` +
+        `score ${top.score.toFixed(3)}${margin}; ${result.hints.length} hints read.`
+    );
+    draw();
+  } catch (error) {
+    state.answers = [];
+    listAnswers();
+    status(error.message, true);
+    draw();
+  }
+}
+
+function listAnswers() {
+  const list = $("answers");
+  list.innerHTML = "";
+  const best = state.answers.length ? state.answers[0].score : 1;
+  state.answers.forEach((a) => {
+    const item = document.createElement("li");
+    item.className = a.rank === 1 ? "top answer" : "answer";
+    item.textContent = `${a.x.toFixed(1)}, ${a.y.toFixed(1)} m · cell ${a.cell_id} · score ${a.score.toFixed(3)}`;
+    const bar = document.createElement("span");
+    bar.className = "bar";
+    bar.style.width = `${Math.max(4, 60 * (1 - (best - a.score) * 4))}px`;
+    item.appendChild(bar);
+    item.onclick = async () => {
+      if (a.scene !== state.map.scene) await showMap(a.scene);
+      state.view = { ...state.view, cx: a.x, cy: a.y };
+      draw();
+    };
+    list.appendChild(item);
+  });
+}
+
+canvas.addEventListener("mousedown", (e) => {
+  state.drag = { x: e.clientX, y: e.clientY };
+  canvas.style.cursor = "grabbing";
+});
+window.addEventListener("mouseup", () => {
+  state.drag = null;
+  canvas.style.cursor = "grab";
+});
+window.addEventListener("mousemove", (e) => {
+  if (!state.drag || !state.view) return;
+  const ratio = canvas.width / canvas.getBoundingClientRect().width;
+  state.view.cx -= ((e.clientX - state.drag.x) * ratio) / state.view.scale;
+  state.view.cy += ((e.clientY - state.drag.y) * ratio) / state.view.scale;
+  state.drag = { x: e.clientX, y: e.clientY };
+  draw();
+});
+canvas.addEventListener("wheel", (e) => {
+  e.preventDefault();
+  if (!state.view) return;
+  state.view.scale *= e.deltaY < 0 ? 1.2 : 1 / 1.2;
+  draw();
+}, { passive: false });
+
+$("submit").onclick = submit;
+$("reset").onclick = () => { fit(); draw(); };
+$("map").onchange = (e) => showMap(e.target.value);
+$("example").onchange = (e) => { if (e.target.value) $("text").value = e.target.value; };
+
+(async function start() {
+  try {
+    state.maps = (await getJSON("/maps")).maps;
+    state.maps.forEach((m) => $("map").add(new Option(`${m.scene} (${m.num_cells} cells)`, m.scene)));
+    (await getJSON("/examples")).examples.forEach((text) => $("example").add(new Option(text.slice(0, 70) + "…", text)));
+    await showMap(state.maps[0].scene);
+    status("Ready: pick an example or type a description.");
+  } catch (error) {
+    status(`could not load the map: ${error.message}`, true);
+  }
+})();

@@ -1,0 +1,105 @@
+"""The epoch loop shared by coarse and fine training: shuffled batches sharded over the
+ranks, one optimizer step per batch, a validation after each epoch, the best epoch's weights
+kept, and the checkpoint written by rank 0."""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from text2pos import config as config_module
+from text2pos.training import distributed
+from text2pos.training.checkpoint import save_checkpoint
+
+
+def to_device(batch: dict[str, torch.Tensor], device: str) -> dict[str, torch.Tensor]:
+    return {k: v.to(device) for k, v in batch.items()}
+
+
+def fit(
+    kind: str,
+    conf: Any,
+    model: torch.nn.Module,
+    epoch_batches: Callable[[int], list[np.ndarray]],
+    step: Callable[[np.ndarray], torch.Tensor],
+    validate: Callable[[], dict],
+    score: Callable[[dict], float],
+    describe: Callable[[dict], str],
+    out: Path,
+    rank: int,
+    world: int,
+    extra: dict,
+) -> Path:
+    """Train ``model`` for ``conf.epochs`` epochs and write ``out/{kind}.pt``.
+
+    ``epoch_batches(epoch)``: the index batches of an epoch (the same on every rank);
+    ``step(batch)``: the loss of one batch, already back-propagated and stepped;
+    ``validate()``: validation metrics; the epoch with the highest ``score`` is kept;
+    ``describe``: the metrics as a short line for the log.
+    """
+    best, best_state, best_metrics, history = -np.inf, None, None, []
+    start = time.perf_counter()
+    for epoch in range(conf.epochs):
+        model.train()
+        bar = tqdm(
+            distributed.shard(epoch_batches(epoch), rank, world),
+            desc=f"{kind} epoch {epoch + 1}/{conf.epochs}",
+            unit="batch",
+            disable=rank != 0,
+        )
+        losses = []
+        for batch in bar:
+            losses.append(step(batch).item())
+            bar.set_postfix(loss=f"{np.mean(losses[-50:]):.4f}")
+        metrics = validate()
+        history.append({"epoch": epoch + 1, "loss": float(np.mean(losses)), "val": metrics})
+        if rank == 0:
+            tqdm.write(f"epoch {epoch + 1}: loss {np.mean(losses):.4f}, val {describe(metrics)}")
+        if score(metrics) > best:
+            best, best_metrics = score(metrics), metrics
+            best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+    metrics = {
+        "world_size": world,
+        "ranks_identical": distributed.same_weights(model),
+        "val": best_metrics,
+        "history": history,
+        "train_seconds": time.perf_counter() - start,
+    }
+    path = out / f"{kind}.pt"
+    if rank == 0:
+        config_module.save(conf, out / f"{kind}_config.json")
+        save_checkpoint(
+            path, kind, best_state, config_module.to_dict(conf), extra=extra, metrics=metrics
+        )
+    distributed.barrier()
+    distributed.teardown()
+    return path
+
+
+def run_extra(vocabulary: list[str], train: Any, pointnet: Path, out: Path) -> dict:
+    """What a coarse or fine checkpoint needs besides its weights: the vocabulary, the
+    feature size and the PointNet++ checkpoint (relative to the run folder when it can be)."""
+    pointnet = Path(os.path.abspath(pointnet))
+    try:
+        recorded = os.path.relpath(pointnet, os.path.abspath(out))
+    except ValueError:  # another drive (Windows)
+        recorded = str(pointnet)
+    return {
+        "vocabulary": vocabulary,
+        "feature_dim": int(train.features.shape[-1]),
+        "pointnet": recorded,
+    }
+
+
+def optimizer_step(optimizer: torch.optim.Optimizer, loss: torch.Tensor) -> torch.Tensor:
+    optimizer.zero_grad()
+    loss.backward()
+    optimizer.step()
+    return loss.detach()
