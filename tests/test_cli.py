@@ -12,6 +12,9 @@ COMMANDS = [
     "export-kitti360pose",
     "import-kitti360pose",
     "train",
+    "evaluate",
+    "localize",
+    "serve",
     "demo",
 ]
 
@@ -77,3 +80,11 @@ def test_console_script_entry_point(tmp_path):
         text=True,
     )
     assert result.returncode == 2 and "invalid choice" in result.stderr
+
+
+def test_evaluate_cli_refuses_a_wrong_checkpoint(tiny_data, tiny_models, tmp_path, capsys):
+    coarse, fine = tiny_models
+    args = ["evaluate", "--data", str(tiny_data), "--coarse", str(fine), "--fine", str(fine)]
+    assert main(args + ["--out", str(tmp_path / "eval")]) == 2
+    assert "a fine checkpoint, expected coarse" in capsys.readouterr().err
+    assert not (tmp_path / "eval").exists()

@@ -279,9 +279,10 @@ class FineConfig:
 
 FINE_PRESETS: dict[str, FineConfig] = {
     "paper": FineConfig(),
-    "best": FineConfig(
-        model=FineModelConfig(kind="regressor", text_encoder="sentence", size_embedding=True)
-    ),
+    # The matching-free regressor (model.kind="regressor", MiniLM hints, size embeddings)
+    # lost to the paper's matcher on the full city's validation split (mean error 2.97 m vs
+    # 2.37 m after 12 epochs; README), so the strongest fine stage is the paper's.
+    "best": FineConfig(),
 }
 
 

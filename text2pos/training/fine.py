@@ -1,10 +1,11 @@
 """``text2pos train fine``: position refinement inside the ground-truth cell.
 
 Each sample is a description and its ground-truth cell, cut to ``max_instances`` instances:
-the hinted instances first, then others (random while training, in order for validation).
-The matcher learns the hint-to-instance assignment (SuperGlue's loss) and the translation
-from each matched instance's centre to the position (MSE); the regressor learns the
-position (MSE). Validation: localization error in metres with the ground-truth cell.
+while training the hinted instances first, then random others; for validation the objects
+the pipeline would give the model (``inference_rows``: no ground truth). The matcher
+learns the hint-to-instance assignment (SuperGlue's loss) and the translation from each
+matched instance's centre to the position (MSE); the regressor learns the position (MSE).
+Validation: localization error in metres in the ground-truth cell.
 """
 
 from __future__ import annotations
