@@ -19,8 +19,8 @@ from text2pos.config import EvaluateConfig
 DEMO_PRETRAIN = config.replace(
     config.PRETRAIN_PRESETS["paper"], epochs=4, max_objects=4000, rotations=2
 )
-DEMO_COARSE = config.replace(config.COARSE_PRESETS["best"], epochs=8)
-DEMO_FINE = config.replace(config.FINE_PRESETS["best"], epochs=6)
+DEMO_COARSE = config.replace(config.COARSE_PRESETS["best"], epochs=40)
+DEMO_FINE = config.replace(config.FINE_PRESETS["best"], epochs=24)
 
 
 def main(out: Path, workers: int = 2, device: str = "cpu") -> Path:
