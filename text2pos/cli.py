@@ -135,15 +135,21 @@ def _evaluate(args: argparse.Namespace) -> None:
     print(f"wrote {path}")
 
 
-def _localize(args: argparse.Namespace) -> None:
-    from text2pos.localize import Localizer, parse_description
+def _load_localizer(args: argparse.Namespace):
+    from text2pos.localize import Localizer
 
     _check_device(args.device)
-    parse_description(args.text)  # fail on a bad description before loading anything
     fine = Path(args.fine) if args.fine else None
-    localizer = Localizer.load(
+    return Localizer.load(
         Path(args.data), Path(args.coarse), fine, split=args.split, device=args.device or "cpu"
     )
+
+
+def _localize(args: argparse.Namespace) -> None:
+    from text2pos.localize import parse_description
+
+    parse_description(args.text)  # fail on a bad description before loading anything
+    localizer = _load_localizer(args)
     answers = localizer.localize(args.text, k=args.k)
     if args.json:
         print(json.dumps([{**vars(a), "xy": list(a.xy)} for a in answers], indent=2))
@@ -156,15 +162,9 @@ def _localize(args: argparse.Namespace) -> None:
 def _serve(args: argparse.Namespace) -> None:
     import uvicorn
 
-    from text2pos.localize import Localizer
     from text2pos.service.app import create_app
 
-    _check_device(args.device)
-    fine = Path(args.fine) if args.fine else None
-    localizer = Localizer.load(
-        Path(args.data), Path(args.coarse), fine, split=args.split, device=args.device or "cpu"
-    )
-    app = create_app(localizer, Path(args.data))
+    app = create_app(_load_localizer(args), Path(args.data))
     print(f"serving on http://{args.host}:{args.port}/ (API docs at /docs)")
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
 

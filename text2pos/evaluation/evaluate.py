@@ -28,11 +28,7 @@ from tqdm import tqdm
 from text2pos import config as config_module
 from text2pos.config import EvaluateConfig
 from text2pos.evaluation import plots
-from text2pos.evaluation.metrics import (
-    errors_m,
-    match_precision_recall,
-    recall_at,
-)
+from text2pos.evaluation.metrics import eps_key, errors_m, match_precision_recall, recall_at
 from text2pos.evaluation.report import markdown_report
 from text2pos.localize import Localizer
 from text2pos.training.data import SplitData, description_hints
@@ -143,10 +139,7 @@ def fine_stage(localizer: Localizer, hints: list[list[str]], conf: EvaluateConfi
     result: dict = {}
     for name, xy in estimates.items():
         distance = np.linalg.norm(xy - truth_xy, axis=-1)
-        result[name] = {
-            str(int(e)) if float(e).is_integer() else str(e): float((distance < e).mean())
-            for e in conf.fine_thresholds_m
-        }
+        result[name] = {eps_key(e): float((distance < e).mean()) for e in conf.fine_thresholds_m}
     if "matches" in out:
         # ground truth as positions in the rows the model saw
         start = db.cell_offsets[db.desc_cell][:, None]

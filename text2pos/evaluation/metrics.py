@@ -27,11 +27,12 @@ def recall_at(
     out = {}
     for k in top_k:
         best = errors[:, :k].min(axis=1)
-        out[str(k)] = {_eps_key(e): float((best < e).mean()) for e in thresholds_m}
+        out[str(k)] = {eps_key(e): float((best < e).mean()) for e in thresholds_m}
     return out
 
 
-def _eps_key(eps: float) -> str:
+def eps_key(eps: float) -> str:
+    """The JSON key of a threshold: ``5.0`` -> ``"5"``, ``2.5`` -> ``"2.5"``."""
     return str(int(eps)) if float(eps).is_integer() else str(eps)
 
 

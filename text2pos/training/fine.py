@@ -16,6 +16,7 @@ import numpy as np
 import torch
 
 from text2pos.config import FineConfig
+from text2pos.evaluation.metrics import match_precision_recall
 from text2pos.labels import named_class
 from text2pos.models.fine import FineModel, matching_loss
 from text2pos.training import distributed
@@ -107,7 +108,7 @@ def evaluate(
     """Localization error (metres) in the ground-truth cell, and for the matcher the
     precision and recall of its hint-to-instance matches."""
     model.eval()
-    errors, tp, predicted, actual = [], 0, 0, 0
+    errors, predicted, truth = [], [], []
     for i in range(0, split.num_descriptions, batch):
         d = np.arange(i, min(i + batch, split.num_descriptions))
         rows, matches, pose = fine_samples(split, d, conf.model.max_instances, None)
@@ -118,19 +119,18 @@ def evaluate(
         size = torch.from_numpy(split.cell_size[split.desc_cell[d]].astype(np.float32))
         errors.append(((out["position"].cpu() - pose).norm(dim=-1) * size).numpy())
         if "matches" in out:
-            m = out["matches"].cpu()
-            tp += int(((m == matches) & (m >= 0)).sum())
-            predicted += int((m >= 0).sum())
-            actual += int((matches >= 0).sum())
+            predicted.append(out["matches"].cpu().numpy())
+            truth.append(matches.numpy())
     errors = np.concatenate(errors)
     metrics = {
         "mean_error_m": float(errors.mean()),
         "median_error_m": float(np.median(errors)),
         **{f"within_{e}m": float((errors < e).mean()) for e in (2, 5, 10)},
     }
-    if predicted or actual:
-        metrics["match_precision"] = tp / max(predicted, 1)
-        metrics["match_recall"] = tp / max(actual, 1)
+    if predicted:
+        matching = match_precision_recall(np.concatenate(predicted), np.concatenate(truth))
+        metrics["match_precision"] = matching["precision"]
+        metrics["match_recall"] = matching["recall"]
     return metrics
 
 
