@@ -133,6 +133,7 @@ def server(service):
 
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+BEST_GUESS = "document.querySelector('#status').textContent.startsWith('Best guess')"
 
 
 def test_page_in_headless_chromium(server, service, tmp_path):
@@ -164,9 +165,8 @@ def test_page_in_headless_chromium(server, service, tmp_path):
         page.fill("#text", description(localizer, 1))
         page.select_option("#k", "5")
         page.click("#submit")
-        page.wait_for_selector("#answers li.answer")
+        page.wait_for_function(BEST_GUESS)
         assert page.locator("#answers li.answer").count() == 5
-        assert page.locator("#status").text_content().startswith("Best guess")
         # the map has red (top-1) marker pixels where the answer is drawn
         red = page.evaluate(
             """() => { const c = document.querySelector('#canvas');
@@ -180,7 +180,8 @@ def test_page_in_headless_chromium(server, service, tmp_path):
         page.wait_for_selector("#status.error")
         page.fill("#text", description(localizer, 1))
         page.click("#submit")
-        page.wait_for_selector("#answers li.answer")
+        page.wait_for_function(BEST_GUESS)
+        assert page.locator("#answers li.answer").count() == 5
         shot = tmp_path / "page.png"
         page.screenshot(path=str(shot))
         browser.close()

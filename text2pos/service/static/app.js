@@ -100,10 +100,12 @@ async function submit() {
       headers: { "Content-Type": "application/json" },
       body: JSON.stringify({ text, k: Number($("k").value) }),
     });
-    state.answers = result.answers;
-    listAnswers();
+    // the map of the best answer loads first so that the list, the status and the drawing
+    // change together: a page (or a test) never sees answers without their map
     const top = result.answers[0];
     if (top.scene !== state.map.scene) await showMap(top.scene);
+    state.answers = result.answers;
+    listAnswers();
     state.view = { ...state.view, cx: top.x, cy: top.y, scale: Math.max(state.view.scale, 4) };
     const second = result.answers[1];
     const margin = second ? ` (next best ${second.score.toFixed(3)})` : "";
