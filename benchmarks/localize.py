@@ -21,7 +21,6 @@ import platform
 import time
 from pathlib import Path
 
-import faiss
 import numpy as np
 import torch
 
@@ -33,11 +32,9 @@ from text2pos.training.loop import to_device
 def grow_index(localizer: Localizer, min_cells: int) -> int:
     """Add mirrored copies of the cells until the index holds ``min_cells``; returns its size."""
     db, real = localizer.database, localizer.num_cells
-    embeddings = [localizer.cell_embeddings]
-    total = real
     with torch.no_grad():
         for flip in ("x", "y", "xy"):
-            if total >= min_cells:
+            if localizer.index.ntotal >= min_cells:
                 break
             rows = []
             for i in range(0, real, 256):
@@ -46,19 +43,8 @@ def grow_index(localizer: Localizer, min_cells: int) -> int:
                 flip_y = np.full(len(cells), "y" in flip)
                 batch = cell_batch(db, cells, None, flip_x, flip_y)
                 rows.append(localizer.coarse.encode_cells(to_device(batch, localizer.device)))
-            embeddings.append(torch.cat(rows).cpu().numpy().astype(np.float32))
-            total += real
-    index = faiss.IndexFlatIP(embeddings[0].shape[1])
-    index.add(np.concatenate(embeddings))
-    search = index.search
-
-    def search_original(query: np.ndarray, k: int):
-        scores, cells = search(query, k)
-        return scores, cells % real
-
-    index.search = search_original  # the localizer refines hits in the original cells
-    localizer.index = index
-    return int(index.ntotal)
+            localizer.add_index_rows(torch.cat(rows).cpu().numpy(), np.arange(real))
+    return int(localizer.index.ntotal)
 
 
 def percentiles(ms: list[float]) -> dict[str, float]:

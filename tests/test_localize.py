@@ -74,6 +74,51 @@ def test_localize_ranks_cells_of_the_map(localizer):
     np.testing.assert_allclose(scores, np.sort(brute)[::-1][:5], rtol=1e-5)
 
 
+def test_added_index_rows_answer_in_their_cell(tiny_data, tiny_models):
+    coarse, fine = tiny_models
+    localizer = Localizer.load(tiny_data, coarse, fine, split="val")
+    hints = [parse_description(a_description(localizer))]
+    query = localizer.embed_descriptions(hints)
+    before, _ = localizer.retrieve(hints, 3)
+    target = int(before[0, -1])  # ranked third so far
+    localizer.add_index_rows(query, np.array([target]))  # a row equal to the query itself
+    cells, scores = localizer.retrieve(hints, 3)
+    assert cells[0, 0] == target
+    np.testing.assert_allclose(scores[0, 0], 1.0, rtol=1e-5)
+    assert cells[0, 1:].tolist() == before[0, :2].tolist()
+    assert localizer.localize(a_description(localizer), k=1)[0].cell_index == target
+    with pytest.raises(ValueError, match="cells must lie"):
+        localizer.add_index_rows(query, np.array([localizer.num_cells]))
+    with pytest.raises(ValueError, match="embeddings"):
+        localizer.add_index_rows(query[:, :3], np.array([0]))
+
+
+def test_cached_hint_states_give_the_text_encoders_outputs(localizer):
+    import torch
+
+    from text2pos.localize import HintStates
+    from text2pos.training.data import TextInputs
+
+    hints = [parse_description(a_description(localizer, d)) for d in range(4)]
+    for model, inputs in (
+        (localizer.coarse, localizer.coarse_text),
+        (localizer.fine, localizer.fine_text),
+    ):
+        assert isinstance(inputs, HintStates)
+        tokens = TextInputs("lstm", inputs.vocabulary)(hints)
+        with torch.no_grad():
+            full = model.text(tokens)
+            first = model.text(inputs(hints))
+            again = model.text(inputs(hints[::-1]))
+        for a, b, c in zip(full, first, again):
+            torch.testing.assert_close(b, a, rtol=1e-4, atol=1e-5)
+            torch.testing.assert_close(c, a.flip(0), rtol=1e-4, atol=1e-5)
+    small = HintStates(localizer.coarse.text, localizer.vocabulary, "cpu", capacity=3)
+    states = small(hints[:1])["hint_states"]
+    assert states.shape[:2] == (1, len(hints[0])) and len(small.states) == 3
+    assert list(small.states) == hints[0][-3:]  # the least recently used went first
+
+
 def test_cell_index_is_cached_and_rebuilt(tiny_data, tiny_models, tmp_path):
     import shutil
 

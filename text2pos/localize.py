@@ -15,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import os
 import re
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,7 +29,7 @@ from text2pos.errors import InputError
 from text2pos.labels import CLASS_NAMES, named_class
 from text2pos.models.coarse import CoarseModel
 from text2pos.models.fine import FineModel
-from text2pos.models.text import tokenize
+from text2pos.models.text import LSTMTextEncoder, encode_tokens, tokenize
 from text2pos.training.checkpoint import load_checkpoint
 from text2pos.training.coarse import embed_cells
 from text2pos.training.data import SplitData, TextInputs, load_scenes, object_batch
@@ -130,6 +131,36 @@ def _pointnet_of(checkpoint: Path, extra: dict) -> Path:
     )
 
 
+class HintStates:
+    """The LSTM text encoder's inputs with the word LSTM already applied: each distinct
+    hint's state is computed once and kept (up to ``capacity`` hints, least recently used
+    dropped). Descriptions reuse a few thousand template hints, and the word LSTM is over a
+    third of the text encoder's time on a single query."""
+
+    def __init__(
+        self, encoder: LSTMTextEncoder, vocabulary: list[str], device: str, capacity: int = 65536
+    ) -> None:
+        self.encoder, self.vocabulary, self.device = encoder, vocabulary, device
+        self.capacity = capacity
+        self.states: OrderedDict[str, torch.Tensor] = OrderedDict()
+
+    @torch.no_grad()
+    def __call__(self, hints: list[list[str]]) -> dict[str, torch.Tensor]:
+        """``hint_states`` (B, H, 2 * dim) of B descriptions of H hints."""
+        b, h = len(hints), len(hints[0])
+        flat = [s for row in hints for s in row]
+        missing = sorted(set(flat) - self.states.keys())
+        if missing:
+            tokens = encode_tokens(missing, self.vocabulary).to(self.device)
+            self.states.update(zip(missing, self.encoder.encode_hints(tokens)))
+        states = torch.stack([self.states[s] for s in flat]).reshape(b, h, -1)
+        for s in flat:
+            self.states.move_to_end(s)
+        while len(self.states) > self.capacity:
+            self.states.popitem(last=False)
+        return {"hint_states": states}
+
+
 class Localizer:
     """Coarse retrieval over a cell database and fine refinement inside the retrieved cells."""
 
@@ -144,15 +175,24 @@ class Localizer:
         fine_text: TextInputs | None = None,
         device: str = "cpu",
     ) -> None:
+        # faiss is imported after torch on purpose: torch loads its OpenMP runtime globally
+        # and faiss then shares it. Imported first, faiss keeps its own runtime, whose
+        # spinning threads fight torch's for the cores (single queries ~7 ms slower on 2
+        # cores, measured with benchmarks/localize.py).
         import faiss
 
         self.database, self.device = database, device
         self.coarse, self.coarse_text = coarse, coarse_text
         self.fine, self.fine_text = fine, fine_text
+        if coarse_text.kind == "lstm":
+            self.coarse_text = HintStates(coarse.text, coarse_text.vocabulary, device)
+        if fine_text is not None and fine_text.kind == "lstm":
+            self.fine_text = HintStates(fine.text, fine_text.vocabulary, device)
         self.vocabulary = coarse_text.vocabulary
         self.cell_embeddings, self.cell_ids = cell_embeddings, cell_ids
         self.index = faiss.IndexFlatIP(cell_embeddings.shape[1])
         self.index.add(cell_embeddings)
+        self.index_cell = np.arange(len(cell_embeddings))  # the database cell of each row
 
     @classmethod
     def load(
@@ -199,10 +239,23 @@ class Localizer:
         text = to_device(self.coarse_text(hints), self.device)
         return self.coarse.encode_text(text).cpu().numpy().astype(np.float32)
 
+    def add_index_rows(self, embeddings: np.ndarray, cells: np.ndarray) -> None:
+        """Search ``embeddings`` (E, D) unit float32 too, each standing for database cell
+        ``cells[e]`` (e.g. embeddings of transformed copies of the cells): a hit on one is
+        answered in that cell, so a cell can then appear more than once in a top-k."""
+        embeddings = np.ascontiguousarray(embeddings, dtype=np.float32)
+        cells = np.asarray(cells, dtype=np.int64)
+        if embeddings.shape != (len(cells), self.index.d):
+            raise ValueError(f"expected ({len(cells)}, {self.index.d}) embeddings")
+        if len(cells) and not 0 <= cells.min() <= cells.max() < self.num_cells:
+            raise ValueError(f"cells must lie in 0..{self.num_cells - 1}")
+        self.index.add(embeddings)
+        self.index_cell = np.concatenate([self.index_cell, cells])
+
     def retrieve(self, hints: list[list[str]], k: int) -> tuple[np.ndarray, np.ndarray]:
         """Top-k cells (Q, k) and their scores (Q, k) for Q descriptions (lists of hints)."""
-        scores, cells = self.index.search(self.embed_descriptions(hints), k)
-        return cells, scores
+        scores, rows = self.index.search(self.embed_descriptions(hints), k)
+        return self.index_cell[rows], scores
 
     def refine(self, hints: list[list[str]], cells: np.ndarray) -> np.ndarray:
         """World positions (Q, k, 2) of Q descriptions in each of their k cells (Q, k): the

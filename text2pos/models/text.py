@@ -44,18 +44,25 @@ class LSTMTextEncoder(nn.Module):
         self.hint_lstm = nn.LSTM(2 * dim, dim, batch_first=True, bidirectional=True)
         self.out = nn.Linear(2 * dim, dim)
 
-    def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
-        """Inputs: ``tokens`` (B, H, L) word ids (0 = padding).
-        Returns: description (B, dim) and hints (B, H, dim)."""
-        tokens = batch["tokens"]
-        b, h, length = tokens.shape
-        words = self.embed(tokens.reshape(b * h, length))
-        lengths = (tokens.reshape(b * h, length) > 0).sum(-1).clamp(min=1).cpu()
+    def encode_hints(self, tokens: torch.Tensor) -> torch.Tensor:
+        """The word LSTM's final states (S, 2 * dim) of S hints, ``tokens`` (S, L)."""
+        words = self.embed(tokens)
+        lengths = (tokens > 0).sum(-1).clamp(min=1).cpu()
         packed = nn.utils.rnn.pack_padded_sequence(
             words, lengths, batch_first=True, enforce_sorted=False
         )
         _, (state, _) = self.word_lstm(packed)
-        hint = torch.cat([state[0], state[1]], dim=-1).reshape(b, h, -1)
+        return torch.cat([state[0], state[1]], dim=-1)
+
+    def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """Inputs: ``tokens`` (B, H, L) word ids (0 = padding), or ``hint_states``
+        (B, H, 2 * dim), the hints already through ``encode_hints``.
+        Returns: description (B, dim) and hints (B, H, dim)."""
+        if "hint_states" in batch:
+            hint = batch["hint_states"]
+        else:
+            b, h, length = batch["tokens"].shape
+            hint = self.encode_hints(batch["tokens"].reshape(b * h, length)).reshape(b, h, -1)
         _, (state, _) = self.hint_lstm(hint)
         description = self.out(torch.cat([state[0], state[1]], dim=-1))
         return description, self.out(hint)
