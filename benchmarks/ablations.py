@@ -2,7 +2,7 @@
 the stride of the cell database.
 
     python benchmarks/ablations.py --city CITY --coarse RUN/coarse.pt --fine RUN/fine.pt
-        [--split test] [--hints 4 6 10 12] [--strides 5 10 15 20] [--workers 2]
+        [--split test] [--hints 4 6 10 12] [--strides 3 5 10 15 20] [--workers 2]
         [--out benchmarks/results/ablations]
 
 For each value the split's scenes are prepared again from the city (everything else as the
@@ -18,6 +18,8 @@ import argparse
 import json
 import time
 from pathlib import Path
+
+from common import machine, write_results
 
 from text2pos import config
 from text2pos.dataset import prepare
@@ -52,7 +54,7 @@ def main() -> None:
     parser.add_argument("--fine", required=True)
     parser.add_argument("--split", default="test")
     parser.add_argument("--hints", type=int, nargs="*", default=[4, 6, 10, 12])
-    parser.add_argument("--strides", type=float, nargs="*", default=[5.0, 10.0, 15.0, 20.0])
+    parser.add_argument("--strides", type=float, nargs="*", default=[3.0, 5.0, 10.0, 15.0, 20.0])
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="benchmarks/results/ablations")
     args = parser.parse_args()
@@ -69,10 +71,7 @@ def main() -> None:
             print(f"\n## fine recall by {ablation} ({args.split} split)\n")
             print(recall_table({f"{ablation} {k}": v["fine"] for k, v in rows.items()}))
             print("cells: " + ", ".join(f"{k}: {v['num_cells']}" for k, v in rows.items()))
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "ablations.json").write_text(json.dumps(results, indent=2) + "\n")
-    print(f"wrote {out / 'ablations.json'}")
+    write_results({**machine(), **results}, Path(args.out) / "ablations.json")
 
 
 if __name__ == "__main__":

@@ -11,10 +11,10 @@ written to ``OUT/<variant>/coarse.pt`` and the table to ``OUT/coarse_variants.js
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import torch
+from common import machine, write_results
 
 from text2pos import config
 from text2pos.training import coarse
@@ -68,8 +68,7 @@ def main() -> None:
             f"| {name} | {recall['1']:.3f} | {recall['5']:.3f} | {recall['10']:.3f} "
             f"| {r['train_seconds']:.0f} |"
         )
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "coarse_variants.json").write_text(json.dumps(results, indent=2) + "\n")
+    write_results({**machine(), "variants": results}, out / "coarse_variants.json")
 
 
 if __name__ == "__main__":

@@ -17,12 +17,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
+from common import machine, write_results
 
 from text2pos.localize import Localizer, parse_description
 from text2pos.training.data import cell_batch
@@ -105,9 +105,7 @@ def main() -> None:
     full_qps = len(hints) / (time.perf_counter() - t)
 
     results = {
-        "device": args.device,
-        "machine": platform.processor() or platform.machine(),
-        "threads": torch.get_num_threads(),
+        **machine(args.device),
         "index_cells": cells,
         "real_cells": localizer.num_cells,
         "load_seconds": load_s,
@@ -126,10 +124,7 @@ def main() -> None:
         ("coarse + fine (top-10)", results["single_coarse_fine"], full_qps),
     ):
         print(f"| {name} | {single['p50_ms']:.1f} | {single['p99_ms']:.1f} | {qps:.0f} |")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(results, indent=2) + "\n")
-    print(f"wrote {out}")
+    write_results(results, Path(args.out))
 
 
 if __name__ == "__main__":

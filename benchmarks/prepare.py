@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import pickle
-import platform
 import resource
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -32,6 +31,7 @@ from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
+from common import machine, write_results
 
 from text2pos import config
 from text2pos.config import PrepareConfig
@@ -202,7 +202,7 @@ def main() -> None:
     results = {
         "scene": scene,
         "city": city,
-        "machine": platform.processor() or platform.machine(),
+        **machine(),
         "strides": {},
     }
     rows = []
@@ -260,8 +260,7 @@ def main() -> None:
             str(e["identical_clusters_on_sample"]),
         ]
         print("| " + " | ".join(cols) + " |")
-    out.write_text(json.dumps(results, indent=2) + "\n")
-    print(f"wrote {out}")
+    write_results(results, out)
 
 
 if __name__ == "__main__":

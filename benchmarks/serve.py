@@ -22,6 +22,7 @@ from pathlib import Path
 
 import httpx
 import numpy as np
+from common import machine, write_results
 
 
 def free_port() -> int:
@@ -107,10 +108,7 @@ def main() -> None:
     finally:
         server.terminate()
         server.wait(30)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"runs": results}, indent=2) + "\n")
-    print(f"wrote {out}")
+    write_results({**machine(), "runs": results}, Path(args.out))
 
 
 if __name__ == "__main__":

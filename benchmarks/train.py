@@ -14,8 +14,6 @@ coarse and fine; the default is the ``full`` synthetic city's train split).
 from __future__ import annotations
 
 import argparse
-import json
-import platform
 import resource
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -24,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from common import machine, write_results
 
 from text2pos import config
 from text2pos.labels import CLASS_NAMES
@@ -146,9 +145,7 @@ def main() -> None:
     parser.add_argument("--out", default="benchmarks/results/train.json")
     args = parser.parse_args()
     results = {
-        "device": args.device,
-        "machine": platform.processor() or platform.machine(),
-        "threads": torch.get_num_threads(),
+        **machine(args.device),
         "runs": {},
     }
     print("| model | preset | s/step | steps/epoch | s/epoch | peak RSS MB |")
@@ -164,10 +161,7 @@ def main() -> None:
                 f"| {kind} | {preset} | {r['seconds_per_step']:.3f} | {r['steps_per_epoch']} "
                 f"| {r['seconds_per_epoch']:.0f} | {r['peak_rss_mb']:.0f} |"
             )
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(results, indent=2) + "\n")
-    print(f"wrote {out}")
+    write_results(results, Path(args.out))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,34 @@
+"""What every benchmark records about the machine, and how it writes its results."""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import platform
+from pathlib import Path
+
+import torch
+
+
+def machine(device: str = "cpu") -> dict:
+    """Where a figure was measured: date, device, processor, cores and torch threads."""
+    return {
+        "date": datetime.date.today().isoformat(),
+        "device": device,
+        "machine": platform.processor() or platform.machine(),
+        "cores": os.cpu_count(),
+        "threads": torch.get_num_threads(),
+        "torch": torch.__version__,
+    }
+
+
+def write_results(results: dict, path: Path) -> Path:
+    """``results`` as indented JSON at ``path`` (through a temporary name); prints the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(results, indent=2) + "\n")
+    tmp.replace(path)
+    print(f"wrote {path}")
+    return path
