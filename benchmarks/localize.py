@@ -1,12 +1,15 @@
 """Localization latency and throughput on a large cell database.
 
     python benchmarks/localize.py --data DATA --coarse RUN/coarse.pt --fine RUN/fine.pt
-        [--min-cells 17000] [--queries 300] [--batch 256] [--out benchmarks/results/localize.json]
+        [--pointnet PN.pt] [--min-cells 17000] [--queries 300] [--batch 256]
+        [--out benchmarks/results/localize.json]
 
 The database is every cell of DATA (all splits). When it holds fewer than ``--min-cells``
 cells (KITTI360Pose has about 17 000), the faiss index is grown with the embeddings of the
-same cells mirrored east-west (distinct embeddings of plausible cells); a hit on a mirrored
-copy is refined in its original cell, so the fine stage costs the same. Queries are the
+same cells mirrored (distinct embeddings of plausible cells); a hit on a mirrored copy is
+refined in its original cell, so the fine stage costs the same. A dataset prepared at a
+small stride (e.g. ``benchmarks/ablations.py``'s 3 m test scenes, 43 262 cells) needs no
+mirroring. Queries are the
 test descriptions, as text. Measured, after 10 warm-up queries:
 - single queries: p50/p99 milliseconds of ``localize(text, k=10)`` (parse, text encoding,
   faiss search, fine model in the top-10 cells) and of coarse retrieval alone;
@@ -58,6 +61,7 @@ def main() -> None:
     parser.add_argument("--data", required=True)
     parser.add_argument("--coarse", required=True)
     parser.add_argument("--fine", required=True)
+    parser.add_argument("--pointnet", help="PointNet++ checkpoint (default: the coarse run's)")
     parser.add_argument("--min-cells", type=int, default=17000)
     parser.add_argument("--queries", type=int, default=300)
     parser.add_argument("--batch", type=int, default=256)
@@ -66,7 +70,9 @@ def main() -> None:
     args = parser.parse_args()
 
     start = time.perf_counter()
-    localizer = Localizer.load(args.data, args.coarse, args.fine, device=args.device)
+    localizer = Localizer.load(
+        args.data, args.coarse, args.fine, device=args.device, pointnet=args.pointnet
+    )
     load_s = time.perf_counter() - start
     cells = grow_index(localizer, args.min_cells)
     db = localizer.database
