@@ -23,9 +23,8 @@ from text2pos.training.data import (
     cell_batch,
     description_hints,
     standardize_sentences,
-    training_inputs,
 )
-from text2pos.training.loop import fit, optimizer_step, run_extra, to_device
+from text2pos.training.loop import fit, optimizer_step, run_extra, start_run, to_device
 
 RECALL_AT = (1, 5, 10)
 
@@ -102,15 +101,10 @@ def batch_loss(
 
 def main(conf: CoarseConfig, data: Path, pointnet: Path, out: Path) -> Path:
     """Train and write ``out/coarse.pt``; returns its path."""
-    data, out = Path(data), Path(out)
-    rank, world = distributed.setup(conf.device)
-    out.mkdir(parents=True, exist_ok=True)
-    torch.manual_seed(conf.seed)
-    rng = np.random.default_rng([conf.seed, rank])
-    train, val, vocabulary, text = training_inputs(
-        data, pointnet, conf.model.text_encoder, out, conf.device, rank
-    )
-    model = CoarseModel(conf.model, len(vocabulary), train.features.shape[-1]).to(conf.device)
+    out = Path(out)
+    run = start_run(conf, data, pointnet, out)
+    train, val, text, rng = run.train, run.val, run.text, run.rng
+    model = CoarseModel(conf.model, len(run.vocabulary), train.features.shape[-1]).to(conf.device)
     standardize_sentences(model.text, text, train)
     with torch.no_grad():
         model.log_temperature.fill_(float(np.log(conf.initial_temperature)))
@@ -155,7 +149,7 @@ def main(conf: CoarseConfig, data: Path, pointnet: Path, out: Path) -> Path:
             "retrieval recall@1/5/10 " + "/".join(f"{m['recall'][str(k)]:.3f}" for k in RECALL_AT)
         ),
         out=out,
-        rank=rank,
-        world=world,
-        extra=run_extra(vocabulary, train, pointnet, out),
+        rank=run.rank,
+        world=run.world,
+        extra=run_extra(run.vocabulary, train, pointnet, out),
     )

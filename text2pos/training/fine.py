@@ -26,9 +26,8 @@ from text2pos.training.data import (
     description_hints,
     object_batch,
     standardize_sentences,
-    training_inputs,
 )
-from text2pos.training.loop import fit, optimizer_step, run_extra, to_device
+from text2pos.training.loop import fit, optimizer_step, run_extra, start_run, to_device
 
 
 def inference_rows(
@@ -136,15 +135,10 @@ def evaluate(
 
 def main(conf: FineConfig, data: Path, pointnet: Path, out: Path) -> Path:
     """Train and write ``out/fine.pt``; returns its path."""
-    data, out = Path(data), Path(out)
-    rank, world = distributed.setup(conf.device)
-    out.mkdir(parents=True, exist_ok=True)
-    torch.manual_seed(conf.seed)
-    rng = np.random.default_rng([conf.seed, rank])
-    train, val, vocabulary, text = training_inputs(
-        data, pointnet, conf.model.text_encoder, out, conf.device, rank
-    )
-    model = FineModel(conf.model, len(vocabulary), train.features.shape[-1]).to(conf.device)
+    out = Path(out)
+    run = start_run(conf, data, pointnet, out)
+    train, val, text, rng = run.train, run.val, run.text, run.rng
+    model = FineModel(conf.model, len(run.vocabulary), train.features.shape[-1]).to(conf.device)
     standardize_sentences(model.text, text, train)
     trained = distributed.wrap(model)
     optimizer = torch.optim.Adam(model.parameters(), lr=conf.lr)
@@ -182,7 +176,7 @@ def main(conf: FineConfig, data: Path, pointnet: Path, out: Path) -> Path:
             f"{m['median_error_m']:.2f} m, within 5 m {m['within_5m']:.3f}"
         ),
         out=out,
-        rank=rank,
-        world=world,
-        extra=run_extra(vocabulary, train, pointnet, out),
+        rank=run.rank,
+        world=run.world,
+        extra=run_extra(run.vocabulary, train, pointnet, out),
     )

@@ -8,7 +8,7 @@ import os
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
@@ -17,6 +17,31 @@ from tqdm import tqdm
 from text2pos import config as config_module
 from text2pos.training import distributed
 from text2pos.training.checkpoint import save_checkpoint
+from text2pos.training.data import SplitData, TextInputs, training_inputs
+
+
+class Run(NamedTuple):
+    """What a coarse or fine training run starts from."""
+
+    rank: int  # this process's rank among ``world`` (DDP; 0 of 1 without it)
+    world: int
+    rng: np.random.Generator  # per rank
+    train: SplitData
+    val: SplitData
+    vocabulary: list[str]
+    text: TextInputs
+
+
+def start_run(conf: Any, data: Path, pointnet: Path, out: Path) -> Run:
+    """Set up distributed training, the run folder and the seeds, and load the inputs."""
+    rank, world = distributed.setup(conf.device)
+    Path(out).mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(conf.seed)
+    rng = np.random.default_rng([conf.seed, rank])
+    train, val, vocabulary, text = training_inputs(
+        Path(data), pointnet, conf.model.text_encoder, Path(out), conf.device, rank
+    )
+    return Run(rank, world, rng, train, val, vocabulary, text)
 
 
 def to_device(batch: dict[str, torch.Tensor], device: str) -> dict[str, torch.Tensor]:
