@@ -10,16 +10,20 @@
 
 Bad requests get a 4xx with ``{"error": "..."}``: invalid JSON or UTF-8, wrong types, an
 empty, unrecognisable or too long text, k out of range, a body over ``MAX_BODY_BYTES``.
-Models and the faiss index are loaded once; requests are served one at a time by the
-localizer (a lock), so concurrent requests never share half-updated state.
+Models and the faiss index are loaded once; localizations run one at a time on one thread
+of their own, so concurrent requests never share half-updated state (the models and the
+localizer's hint cache are not thread-safe) and the event loop stays free meanwhile.
 """
 
 from __future__ import annotations
 
-import threading
+import asyncio
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import asynccontextmanager
 from pathlib import Path
 
 import numpy as np
+import torch
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse
@@ -73,11 +77,24 @@ def _validation_message(error: RequestValidationError) -> str:
 
 def create_app(localizer: Localizer, data: Path, max_points: int = 60_000) -> FastAPI:
     """The app over a loaded localizer and its dataset folder (for the map points)."""
+    # The localization thread uses one intra-op torch thread (thread-local): with torch's
+    # OpenMP pool, multi-threaded ops called from a thread other than the one that made the
+    # pool ran 2-4x slower on 2 cores (measured: 25-44 ms a query against 12 ms), while one
+    # thread there takes 11 ms, and the other core serves HTTP.
+    worker = ThreadPoolExecutor(
+        1, thread_name_prefix="text2pos-localize", initializer=torch.set_num_threads, initargs=(1,)
+    )
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        yield
+        worker.shutdown()
+
     app = FastAPI(
         title="text2pos",
         description="Where am I? Localize a description of the surroundings in a city map.",
+        lifespan=lifespan,
     )
-    lock = threading.Lock()
     db = localizer.database
     points_cache: dict[str, dict] = {}
     maps = []
@@ -145,12 +162,13 @@ def create_app(localizer: Localizer, data: Path, max_points: int = 60_000) -> Fa
         return {"examples": examples}
 
     @app.post("/localize", response_model=LocalizeResponse)
-    def localize(request: LocalizeRequest) -> LocalizeResponse:
+    async def localize(request: LocalizeRequest) -> LocalizeResponse:
         hints = parse_description(request.text, localizer.vocabulary)
         if request.k > localizer.num_cells:
             raise InputError(f"k: {request.k} is more than the {localizer.num_cells} cells")
-        with lock:
-            answers = localizer.localize(request.text, k=request.k)
+        answers = await asyncio.get_running_loop().run_in_executor(
+            worker, localizer.localize, request.text, request.k
+        )
         out = []
         for a in answers:
             center, half = db.cell_center_w[a.cell_index], db.cell_size[a.cell_index] / 2
