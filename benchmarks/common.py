@@ -8,6 +8,7 @@ import os
 import platform
 from pathlib import Path
 
+import numpy as np
 import torch
 
 
@@ -21,6 +22,11 @@ def machine(device: str = "cpu") -> dict:
         "threads": torch.get_num_threads(),
         "torch": torch.__version__,
     }
+
+
+def percentiles(ms: list[float]) -> dict[str, float]:
+    """The p50 and p99 of latencies in milliseconds."""
+    return {"p50_ms": float(np.percentile(ms, 50)), "p99_ms": float(np.percentile(ms, 99))}
 
 
 def write_results(results: dict, path: Path) -> Path:

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from common import machine, write_results
+from common import machine, percentiles, write_results
 
 from text2pos.localize import Localizer, parse_description
 from text2pos.training.data import cell_batch
@@ -48,10 +48,6 @@ def grow_index(localizer: Localizer, min_cells: int) -> int:
                 rows.append(localizer.coarse.encode_cells(to_device(batch, localizer.device)))
             localizer.add_index_rows(torch.cat(rows).cpu().numpy(), np.arange(real))
     return int(localizer.index.ntotal)
-
-
-def percentiles(ms: list[float]) -> dict[str, float]:
-    return {"p50_ms": float(np.percentile(ms, 50)), "p99_ms": float(np.percentile(ms, 99))}
 
 
 def main() -> None:

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import httpx
 import numpy as np
-from common import machine, write_results
+from common import machine, percentiles, write_results
 
 
 def free_port() -> int:
@@ -63,8 +63,7 @@ async def load(url: str, texts: list[str], clients: int, requests: int, seconds:
         "requests": len(latencies),
         "failures": failures,
         "requests_per_second": len(latencies) / wall,
-        "p50_ms": float(np.percentile(latencies, 50)),
-        "p99_ms": float(np.percentile(latencies, 99)),
+        **percentiles(latencies),
     }
 
 

@@ -21,9 +21,10 @@ def test_benchmark_scripts_start(script):
 
 def test_results_are_written_whole(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(BENCHMARKS))
-    from common import machine, write_results
+    from common import machine, percentiles, write_results
 
     path = write_results({**machine(), "value": 1.5}, tmp_path / "deep" / "r.json")
+    assert percentiles(list(range(101))) == {"p50_ms": 50.0, "p99_ms": 99.0}
     written = json.loads(path.read_text())
     assert written["value"] == 1.5 and written["threads"] >= 1 and written["device"] == "cpu"
     assert [p.name for p in path.parent.iterdir()] == ["r.json"]
