@@ -162,7 +162,10 @@ class HintStates:
 
 
 class Localizer:
-    """Coarse retrieval over a cell database and fine refinement inside the retrieved cells."""
+    """Coarse retrieval over a cell database and fine refinement inside the retrieved cells.
+
+    Not thread-safe (the models and the hint-state caches): call it from one thread at a
+    time, as the service does."""
 
     def __init__(
         self,
