@@ -9,7 +9,7 @@ For each value the split's scenes are prepared again from the city (everything e
 default dataset) and the trained models are evaluated on them: the models are not
 retrained, as in the paper. Fewer or more hints change only the descriptions (the cell
 features are reused); another stride changes the cells. Prints a recall table per ablation
-and writes ``OUT/ablations.json``.
+and writes ``OUT/ablations.json`` and ``OUT/ablations.png`` (recall against each value).
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from common import machine, write_results
 from text2pos import config
 from text2pos.dataset import prepare
 from text2pos.evaluation import evaluate
+from text2pos.evaluation.plots import ablation_curves
 from text2pos.evaluation.report import recall_table
 
 
@@ -72,6 +73,7 @@ def main() -> None:
             print(recall_table({f"{ablation} {k}": v["fine"] for k, v in rows.items()}))
             print("cells: " + ", ".join(f"{k}: {v['num_cells']}" for k, v in rows.items()))
     write_results({**machine(), **results}, Path(args.out) / "ablations.json")
+    print(f"wrote {ablation_curves(results, Path(args.out) / 'ablations.png')}")
 
 
 if __name__ == "__main__":

@@ -110,3 +110,18 @@ def test_oracles_reach_their_expected_values(evaluation):
             assert recall["fine_oracle"][k][eps] >= recall["fine_random"][k][eps]
     assert set(fine_stage) == {"cell_centre", "matched_mean", "fine", "matching"}
     assert 0 <= fine_stage["matching"]["precision"] <= 1
+
+
+def test_ablation_curves_draw_each_ablation(tmp_path):
+    from PIL import Image
+
+    from text2pos.evaluation.plots import ablation_curves
+
+    def fine(r):
+        return {"fine": {k: {e: r for e in ("5", "10", "15")} for k in ("1", "5", "10")}}
+
+    results = {"hints": {"4": fine(0.2), "12": fine(0.6)}, "stride_m": {}, "x": {"1": fine(0.1)}}
+    path = ablation_curves(results, tmp_path / "a.png")
+    assert [p.name for p in tmp_path.iterdir()] == ["a.png"]
+    width, height = Image.open(path).size
+    assert width > 2 * height  # two panels side by side: the empty ablation is left out

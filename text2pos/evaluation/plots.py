@@ -25,6 +25,35 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
+def ablation_curves(results: dict[str, dict[str, dict]], path: Path) -> Path:
+    """One panel per ablation (``{ablation: {value: {"fine": recall}}}``, the layout of
+    ``benchmarks/ablations.py``): fine recall against the ablated value, a colour per k,
+    a line style per threshold."""
+    ablations = {name: rows for name, rows in results.items() if rows}
+    fig, axes = plt.subplots(1, len(ablations), figsize=(5 * len(ablations), 3.8), squeeze=False)
+    for ax, (name, rows) in zip(axes[0], ablations.items()):
+        values = sorted(rows, key=float)
+        first = rows[values[0]]["fine"]
+        for i, k in enumerate(first):
+            for style, eps in zip(("-", "--", ":"), first[k]):
+                recall = [rows[v]["fine"][k][eps] for v in values]
+                ax.plot(
+                    [float(v) for v in values],
+                    recall,
+                    style,
+                    marker="o",
+                    color=f"C{i}",
+                    label=f"top-{k}, {eps} m",
+                )
+        ax.set_xlabel(name.replace("_m", " (m)"))
+        ax.set_ylabel("localization recall")
+        ax.set_ylim(0, 1)
+        ax.grid(alpha=0.3)
+    axes[0][-1].legend(fontsize=7, ncol=3, loc="lower right")
+    fig.tight_layout()
+    return _save(fig, Path(path))
+
+
 def recall_vs_threshold(
     predictions: dict[str, np.ndarray], top_k: tuple[int, ...], path: Path, max_m: float = 30.0
 ) -> Path:
