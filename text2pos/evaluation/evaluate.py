@@ -89,49 +89,51 @@ def ablations(
     top = predictions["top_cells"]
     q, k = top.shape
     desc_scene = db.cell_scene[truth][:, None]
-    hints_all = [[str(h) for h in row] for row in db.desc_hints]
+    hints, _ = description_hints(db, np.arange(q))
 
-    def fine_in(cells: np.ndarray) -> np.ndarray:
-        out = []
+    def fine_in(cells: np.ndarray) -> dict[str, np.ndarray]:
+        """``Localizer.fine_outputs`` in ``cells`` (Q, K), batch by batch."""
+        parts: dict[str, list] = {}
         for i in tqdm(range(0, q, conf.batch_size), desc="ablations", unit="batch", leave=False):
-            out.append(
-                localizer.refine(hints_all[i : i + conf.batch_size], cells[i : i + conf.batch_size])
-            )
-        return np.concatenate(out)
+            part = slice(i, i + conf.batch_size)
+            for key, value in localizer.fine_outputs(hints[part], cells[part]).items():
+                parts.setdefault(key, []).append(value)
+        return {key: np.concatenate(v) for key, v in parts.items()}
 
     oracle_cells = _with_truth_first(top, truth)
     oracle_same = db.cell_scene[oracle_cells] == desc_scene
     random_cells = np.stack([rng.choice(db.num_cells, k, replace=False) for _ in range(q)])
     random_same = db.cell_scene[random_cells] == desc_scene
+    if localizer.fine is not None:
+        # the oracle's first cell is the ground-truth one: the fine-stage ablation's input
+        oracle = fine_in(oracle_cells)
+        oracle_xy, random_xy = oracle["xy"], fine_in(random_cells)["xy"]
+    else:
+        oracle_xy, random_xy = db.cell_center_w[oracle_cells], db.cell_center_w[random_cells]
     half = db.cell_size[top][..., None] / 2
     uniform = db.cell_center_w[top] + rng.uniform(-1, 1, size=(q, k, 2)) * half
     errors = {
-        "coarse_oracle": errors_m(fine_in(oracle_cells), truth_xy, oracle_same),
+        "coarse_oracle": errors_m(oracle_xy, truth_xy, oracle_same),
         "fine_oracle": errors_m(
             _nearest_in_cells(db, top, truth_xy), truth_xy, predictions["same_scene"]
         ),
         "both_oracles": errors_m(
             _nearest_in_cells(db, oracle_cells, truth_xy), truth_xy, oracle_same
         ),
-        "coarse_random": errors_m(fine_in(random_cells), truth_xy, random_same),
+        "coarse_random": errors_m(random_xy, truth_xy, random_same),
         "fine_random": errors_m(uniform, truth_xy, predictions["same_scene"]),
     }
-    return errors, fine_stage(localizer, hints_all, conf) if localizer.fine else None
+    if localizer.fine is None:
+        return errors, None
+    return errors, fine_stage(db, {key: v[:, 0] for key, v in oracle.items()}, conf)
 
 
-def fine_stage(localizer: Localizer, hints: list[list[str]], conf: EvaluateConfig) -> dict:
+def fine_stage(db: SplitData, out: dict[str, np.ndarray], conf: EvaluateConfig) -> dict:
     """The paper's fine-stage ablation: the ground-truth cell given, the share of queries
     within each threshold for the cell centre, the mean of the matched instances and the
-    full fine estimate; and the match precision and recall of the matcher."""
-    db = localizer.database
+    full fine estimate; and the match precision and recall of the matcher. ``out``: the
+    ``Localizer.fine_outputs`` of every description in its ground-truth cell."""
     truth_xy = db.desc_pose_w
-    parts: dict[str, list] = {}
-    for i in range(0, db.num_descriptions, conf.batch_size):
-        d = np.arange(i, min(i + conf.batch_size, db.num_descriptions))
-        out = localizer.fine_outputs([hints[j] for j in d], db.desc_cell[d][:, None])
-        for key, value in out.items():
-            parts.setdefault(key, []).append(value[:, 0])
-    out = {key: np.concatenate(v) for key, v in parts.items()}
     centre = db.cell_center_w[db.desc_cell]
     estimates = {"cell_centre": centre, "fine": out["xy"]}
     if "matches" in out:
