@@ -176,6 +176,14 @@ def _demo(args: argparse.Namespace) -> None:
     demo.main(Path(args.out), workers=args.workers, device=args.device or "cpu")
 
 
+def _pipeline_arguments(p: argparse.ArgumentParser, fine_help: str) -> None:
+    """What evaluate, localize and serve load: the map and the trained models."""
+    p.add_argument("--data", required=True, help="prepared dataset folder (the map)")
+    p.add_argument("--coarse", required=True, help="RUN/coarse.pt")
+    p.add_argument("--fine", help=fine_help)
+    p.add_argument("--device", choices=["cpu", "cuda"], help="default cpu")
+
+
 def build_parser() -> argparse.ArgumentParser:
     fmt = argparse.ArgumentDefaultsHelpFormatter
     parser = argparse.ArgumentParser(
@@ -267,16 +275,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "evaluate", help="localization recall of trained models on a split", formatter_class=fmt
     )
-    p.add_argument("--data", required=True, help="prepared dataset folder")
-    p.add_argument("--coarse", required=True, help="RUN/coarse.pt")
-    p.add_argument("--fine", help="RUN/fine.pt (without it: coarse estimates only)")
+    _pipeline_arguments(p, "RUN/fine.pt (without it: coarse estimates only)")
     p.add_argument("--split", choices=["train", "val", "test"], default="test")
     p.add_argument("--out", required=True, help="evaluation folder")
     p.add_argument(
         "--ablations", action="store_true", help="oracle and random variants, fine-stage ablation"
     )
     p.add_argument("--seed", type=int, help="seed of the random variants and figure picks")
-    p.add_argument("--device", choices=["cpu", "cuda"], help="default cpu")
     p.add_argument("--set", action="append", metavar="KEY=JSON", help="any EvaluateConfig field")
     p.set_defaults(func=_evaluate)
 
@@ -284,25 +289,19 @@ def build_parser() -> argparse.ArgumentParser:
         "localize", help="find where a description places you in a map", formatter_class=fmt
     )
     p.add_argument("text", help='the description, e.g. "The pose is west of a gray pole. ..."')
-    p.add_argument("--data", required=True, help="prepared dataset folder (the map)")
-    p.add_argument("--coarse", required=True, help="RUN/coarse.pt")
-    p.add_argument("--fine", help="RUN/fine.pt (without it: the retrieved cells' centres)")
+    _pipeline_arguments(p, "RUN/fine.pt (without it: the retrieved cells' centres)")
     p.add_argument("--split", help="search one split's scenes only (default: all)")
     p.add_argument("--k", type=int, default=10, help="answers to return")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    p.add_argument("--device", choices=["cpu", "cuda"], help="default cpu")
     p.set_defaults(func=_localize)
 
     p = sub.add_parser(
         "serve", help="HTTP localization service with a web page", formatter_class=fmt
     )
-    p.add_argument("--data", required=True, help="prepared dataset folder (the map)")
-    p.add_argument("--coarse", required=True, help="RUN/coarse.pt")
-    p.add_argument("--fine", help="RUN/fine.pt")
+    _pipeline_arguments(p, "RUN/fine.pt (without it: the retrieved cells' centres)")
     p.add_argument("--split", help="serve one split's scenes only (default: all)")
     p.add_argument("--host", default="127.0.0.1")
     p.add_argument("--port", type=int, default=8000)
-    p.add_argument("--device", choices=["cpu", "cuda"], help="default cpu")
     p.set_defaults(func=_serve)
 
     p = sub.add_parser(
