@@ -20,23 +20,18 @@ from text2pos import config
 from text2pos.training import coarse
 
 PAPER = config.COARSE_PRESETS["paper"]
-MODEL = config.to_dict(PAPER.model)
-INFONCE = {"loss": "infonce", "initial_temperature": 0.2, "temperature": 0.05}
+INFONCE = {"loss": "infonce", "initial_temperature": 0.2, "temperature_floor": 0.05}
+# Overrides of the paper preset (config.replace merges them into its fields).
 VARIANTS: dict[str, dict] = {
     "paper": {},
-    "infonce": INFONCE,
+    "infonce": {"model": INFONCE},
     "minilm_size_infonce": {
-        "model": {**MODEL, "text_encoder": "sentence", "size_embedding": True},
-        **INFONCE,
+        "model": {"text_encoder": "sentence", "size_embedding": True, **INFONCE}
     },
-    "minilm_size_ranking": {"model": {**MODEL, "text_encoder": "sentence", "size_embedding": True}},
-    "size_hard_negatives_ranking": {
-        "model": {**MODEL, "size_embedding": True},
-        "hard_negatives": 0.25,
-    },
+    "minilm_size_ranking": {"model": {"text_encoder": "sentence", "size_embedding": True}},
+    "size_hard_negatives_ranking": {"model": {"size_embedding": True}, "hard_negatives": 0.25},
     "transformer_size_infonce": {
-        "model": {**MODEL, "cell_encoder": "transformer", "size_embedding": True},
-        **INFONCE,
+        "model": {"cell_encoder": "transformer", "size_embedding": True, **INFONCE}
     },
 }
 

@@ -27,9 +27,9 @@ import numpy as np
 import torch
 from common import machine, percentiles, write_results
 
+from text2pos.inputs.database import cell_batch, to_device
 from text2pos.localize import Localizer, parse_description
-from text2pos.training.data import cell_batch
-from text2pos.training.loop import to_device
+from text2pos.training.augment import Augmentation, flip_centers
 
 
 def grow_index(localizer: Localizer, min_cells: int) -> int:
@@ -42,9 +42,13 @@ def grow_index(localizer: Localizer, min_cells: int) -> int:
             rows = []
             for i in range(0, real, 256):
                 cells = np.arange(i, min(i + 256, real))
-                flip_x = np.full(len(cells), "x" in flip)
-                flip_y = np.full(len(cells), "y" in flip)
-                batch = cell_batch(db, cells, None, flip_x, flip_y)
+                mirror = Augmentation(
+                    flip_x=np.full(len(cells), "x" in flip),
+                    flip_y=np.full(len(cells), "y" in flip),
+                    rotation=np.zeros(len(cells), np.int64),
+                    hint_order=np.zeros((len(cells), 0), np.int64),
+                )
+                batch = flip_centers(cell_batch(db, cells), mirror)
                 rows.append(localizer.coarse.encode_cells(to_device(batch, localizer.device)))
             localizer.add_index_rows(torch.cat(rows).cpu().numpy(), np.arange(real))
     return int(localizer.index.ntotal)

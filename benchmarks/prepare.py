@@ -47,7 +47,7 @@ from text2pos.dataset.cells import (
 )
 from text2pos.dataset.clustering import dbscan_reference, keep_clusters
 from text2pos.dataset.objects import extract_objects
-from text2pos.kitti360 import kitti360pose
+from text2pos.interop import kitti360pose
 from text2pos.kitti360.reader import read_drive
 from text2pos.labels import CLASS_NAMES
 

@@ -78,7 +78,7 @@ def _coarse(preset: str, steps: int, device: str, descriptions: int) -> dict:
     cells, ids = _cells(b, 16, device), np.arange(b)
     text = _text(conf.model.text_encoder, b, conf.model.sentence_dim, device)
     seconds = _time(
-        lambda: optimizer_step(optimizer, batch_loss(model, model, conf, text, cells, ids)),
+        lambda: optimizer_step(optimizer, batch_loss(model, model, text, cells, ids)),
         steps,
         device,
     )
@@ -99,7 +99,7 @@ def _fine(preset: str, steps: int, device: str, descriptions: int) -> dict:
     pose, offsets = torch.rand(b, 2, device=device), torch.randn(b, 6, 2, device=device) * 0.1
     seconds = _time(
         lambda: optimizer_step(
-            optimizer, batch_loss(model, conf, text, cells, matches, pose, offsets)
+            optimizer, batch_loss(model, model, text, cells, matches, pose, offsets)
         ),
         steps,
         device,

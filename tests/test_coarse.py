@@ -18,7 +18,7 @@ from text2pos.models.text import (
     tokenize,
 )
 from text2pos.training import coarse
-from text2pos.training.data import flip_words
+from text2pos.training.augment import flip_words
 
 
 @pytest.mark.parametrize("encoder", [EdgeConvCellEncoder(16, k=3), TransformerCellEncoder(16)])
@@ -57,14 +57,14 @@ def test_text_encoders():
     assert (tokens[0, :9] > 0).all() and (tokens[0, 9:] == 0).all()
     assert tokens[0, 3].item() == 1 and tokens[0, 6].item() == 1  # unknown words
     lstm = LSTMTextEncoder(len(vocab), 16)
-    d, h = lstm(
+    out = lstm(
         {"tokens": encode_tokens(["The pose is west of a gray pole."] * 6, vocab).reshape(1, 6, -1)}
     )
-    assert d.shape == (1, 16) and h.shape == (1, 6, 16)
+    assert out["description"].shape == (1, 16) and out["hints"].shape == (1, 6, 16)
     head = SentenceHintEncoder(384, 16).eval()
     x = torch.randn(2, 6, 384)
-    out, _ = head({"hint_embeddings": x})
-    shuffled, _ = head({"hint_embeddings": x[:, torch.randperm(6)]})
+    out = head({"hint_embeddings": x})["description"]
+    shuffled = head({"hint_embeddings": x[:, torch.randperm(6)]})["description"]
     torch.testing.assert_close(out, shuffled, atol=1e-5, rtol=1e-5)  # hint order carries nothing
 
 
@@ -106,35 +106,35 @@ def test_flip_rewrites_direction_words():
 
 
 def overfit(conf, steps, tiny_data, tiny_pointnet, tmp_path):
+    from text2pos.inputs.database import cell_batch, description_hints, load_split
+    from text2pos.inputs.text import TextInputs
     from text2pos.training.coarse import batch_loss
-    from text2pos.training.data import TextInputs, cell_batch, description_hints, load_split
     from text2pos.training.loop import optimizer_step
 
     split = load_split(tiny_data, "train", tiny_pointnet)
     vocab = build_vocabulary(sorted(set(split.desc_hints.ravel().tolist())))
     text = TextInputs(conf.model.text_encoder, vocab, tmp_path / "sentences.npz")
-    text.prepare(split.desc_hints)
+    text.prepare(split.desc_hints.ravel().tolist())
     torch.manual_seed(0)
     model = CoarseModel(conf.model, len(vocab), split.features.shape[-1])
     if conf.model.text_encoder == "sentence":
         keys = sorted(set(split.desc_hints.ravel().tolist()))
         model.text.set_statistics(torch.from_numpy(np.stack([text.embeddings[k] for k in keys])))
-    with torch.no_grad():
-        model.log_temperature.fill_(float(np.log(conf.initial_temperature)))
-    optimizer = torch.optim.Adam(model.parameters(), lr=conf.lr)
+    optimizer = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=conf.lr)
     # one description per cell, so that retrieval has one right answer
     _, first = np.unique(split.desc_cell, return_index=True)
     descriptions = first[:24]
     cells = split.desc_cell[descriptions]
-    hints, _ = description_hints(split, descriptions)
+    hints = description_hints(split, descriptions)
     for _ in range(steps):
         optimizer_step(
             optimizer,
-            batch_loss(model, model, conf, text(hints), cell_batch(split, cells), cells),
+            batch_loss(model, model, text(hints), cell_batch(split, cells), cells),
         )
     model.eval()
     with torch.no_grad():
-        t, c = model(text(hints), cell_batch(split, cells))
+        out = model(text(hints), cell_batch(split, cells))
+    t, c = out["text"], out["cells"]
     return ((t @ c.T).argmax(1) == torch.arange(len(cells))).float().mean().item()
 
 

@@ -5,8 +5,8 @@ import pytest
 
 from text2pos import config
 from text2pos.evaluation.evaluate import _nearest_in_cells, _with_truth_first
-from text2pos.evaluation.metrics import errors_m, match_precision_recall, recall_at
 from text2pos.evaluation.report import recall_table
+from text2pos.metrics import errors_m, match_precision_recall, recall_at
 
 
 def test_recall_at_hand_case():
@@ -47,12 +47,17 @@ def test_truth_first_and_nearest_point():
     top = np.array([[4, 7, 9], [1, 2, 3]])
     assert _with_truth_first(top, np.array([7, 5])).tolist() == [[7, 4, 9], [5, 1, 2]]
 
-    class Db:
-        cell_size = np.array([30.0, 30.0])
-        cell_center_w = np.array([[15.0, 15.0], [100.0, 15.0]])
+    from text2pos.inputs.database import CellDatabase
 
+    fields = {name: np.zeros(0) for name in CellDatabase.__dataclass_fields__}
+    fields.update(
+        cell_size=np.array([30.0, 30.0]),
+        cell_center_w=np.array([[15.0, 15.0], [100.0, 15.0]]),
+        scenes=["a"],
+    )
+    db = CellDatabase(**fields)
     truth = np.array([[10.0, 20.0]])
-    nearest = _nearest_in_cells(Db, np.array([[0, 1]]), truth)
+    nearest = _nearest_in_cells(db, np.array([[0, 1]]), truth)
     assert nearest[0, 0].tolist() == [10.0, 20.0]  # inside: the truth itself
     assert nearest[0, 1].tolist() == [85.0, 20.0]  # the nearest edge of the far cell
 

@@ -97,9 +97,10 @@ def overfit_fine(kind, tiny_data, tiny_pointnet, steps=200):
     import numpy as np
 
     from text2pos import config
+    from text2pos.inputs.database import description_hints, load_split, object_batch
+    from text2pos.inputs.text import TextInputs
     from text2pos.models.fine import FineModel
     from text2pos.models.text import build_vocabulary
-    from text2pos.training.data import TextInputs, description_hints, load_split, object_batch
     from text2pos.training.fine import batch_loss, fine_samples
 
     split = load_split(tiny_data, "train", tiny_pointnet)
@@ -111,11 +112,11 @@ def overfit_fine(kind, tiny_data, tiny_pointnet, steps=200):
     optimizer = torch.optim.Adam(model.parameters(), lr=1e-3)
     d = np.arange(24)
     rows, matches, pose = fine_samples(split, d, 16, None)
-    hints, _ = description_hints(split, d)
+    hints = description_hints(split, d)
     cells = object_batch(split, rows)
     offsets = torch.from_numpy(split.desc_best_offset_center[d])
     for _ in range(steps):
-        loss = batch_loss(model, conf, text(hints), cells, matches, pose, offsets)
+        loss = batch_loss(model, model, text(hints), cells, matches, pose, offsets)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()

@@ -6,7 +6,7 @@ import pytest
 
 from text2pos.dataset import schema
 from text2pos.errors import InputError
-from text2pos.kitti360 import kitti360pose
+from text2pos.interop import kitti360pose
 
 
 @pytest.fixture(scope="module")
@@ -91,6 +91,28 @@ def test_roundtrip(exported, tiny_data, tmp_path):
             )
 
 
+def test_protocol_2_pickles_import(exported, tiny_data, tmp_path):
+    """Pickles written with protocol 2 (bytes through ``_codecs.encode``) import the same."""
+    import shutil
+
+    old = tmp_path / "protocol2"
+    shutil.copytree(exported, old)
+    for path in sorted(old.glob("*/*.pkl")):
+        value = kitti360pose.restricted_load(path)
+        with kitti360pose._pickle_module():
+            data = pickle.dumps(value, protocol=2)
+        assert b"_codecs" in data  # numpy's array bytes travel as encoded text
+        path.write_bytes(data)
+    a = kitti360pose.import_(exported, tmp_path / "from4")
+    b = kitti360pose.import_(old, tmp_path / "from2")
+    for scene_name in sum(schema.read_splits(a).values(), []):
+        for name in ("objects.npz", "cells.npz", "queries.npz"):
+            fa = np.load(schema.scene_dir(a, scene_name) / name)
+            fb = np.load(schema.scene_dir(b, scene_name) / name)
+            for key in fa.files:
+                np.testing.assert_array_equal(fa[key], fb[key], err_msg=f"{name}: {key}")
+
+
 class Evil:
     def __reduce__(self):
         return (os.system, ("echo pwned > /tmp/text2pos_pwned",))
@@ -99,6 +121,14 @@ class Evil:
 def test_restricted_unpickler_refuses_code(tmp_path):
     path = tmp_path / "cells.pkl"
     path.write_bytes(pickle.dumps([Evil()]))
+    with pytest.raises(InputError, match=r"refusing to load (posix|os)\.system"):
+        kitti360pose.restricted_load(path)
+    assert not os.path.exists("/tmp/text2pos_pwned")
+
+
+def test_restricted_unpickler_refuses_code_in_protocol_2(tmp_path):
+    path = tmp_path / "cells.pkl"
+    path.write_bytes(pickle.dumps([Evil(), b"bytes"], protocol=2))
     with pytest.raises(InputError, match=r"refusing to load (posix|os)\.system"):
         kitti360pose.restricted_load(path)
     assert not os.path.exists("/tmp/text2pos_pwned")

@@ -96,8 +96,8 @@ def test_added_index_rows_answer_in_their_cell(tiny_data, tiny_models):
 def test_cached_hint_states_give_the_text_encoders_outputs(localizer):
     import torch
 
+    from text2pos.inputs.text import TextInputs
     from text2pos.localize import HintStates
-    from text2pos.training.data import TextInputs
 
     hints = [parse_description(a_description(localizer, d)) for d in range(4)]
     for model, inputs in (
@@ -110,7 +110,9 @@ def test_cached_hint_states_give_the_text_encoders_outputs(localizer):
             full = model.text(tokens)
             first = model.text(inputs(hints))
             again = model.text(inputs(hints[::-1]))
-        for a, b, c in zip(full, first, again):
+        assert set(full) == {"description", "hints"}
+        for key, a in full.items():
+            b, c = first[key], again[key]
             torch.testing.assert_close(b, a, rtol=1e-4, atol=1e-5)
             torch.testing.assert_close(c, a.flip(0), rtol=1e-4, atol=1e-5)
     small = HintStates(localizer.coarse.text, localizer.vocabulary, "cpu", capacity=3)

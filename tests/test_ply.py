@@ -85,3 +85,55 @@ def test_big_endian_is_read(tmp_path):
     back = read_ply(tmp_path / "a.ply")
     np.testing.assert_array_equal(back["x"], v["x"])
     np.testing.assert_array_equal(back["semantic"], v["semantic"])
+
+
+def _resave(v: np.ndarray, names: list[str], extra: dict | None = None) -> np.ndarray:
+    """``v`` as another tool writes it: properties in the order ``names``, plus ``extra``
+    columns (name -> numpy dtype), e.g. normals."""
+    extra = extra or {}
+    dtype = [(n, v.dtype[n]) for n in names] + [(n, t) for n, t in extra.items()]
+    out = np.zeros(len(v), dtype)
+    for n in names:
+        out[n] = v[n]
+    for n in extra:
+        out[n] = np.arange(len(v))
+    return out
+
+
+def test_properties_are_read_by_name(tmp_path):
+    rng = np.random.default_rng(1)
+    v = vertices(rng.normal(size=(30, 3)), 11, 11003, rng.integers(0, 255, (30, 3)))
+    shuffled = ["instance", "blue", "z", "semantic", "x", "red", "confidence", "y", "green"]
+    resaved = _resave(v, shuffled, {"nx": "<f4", "scalar_label": "<f8"})
+    write_ply(tmp_path / "a.ply", resaved)
+    back = read_ply(tmp_path / "a.ply")
+    assert back.dtype == v.dtype  # the KITTI-360 layout, whatever the file's
+    for name in shuffled:
+        np.testing.assert_array_equal(back[name], v[name])
+    assert (back["visible"] == 1).all()  # absent in the file: the default
+
+
+def test_wrong_property_type(tmp_path):
+    v = vertices(np.zeros((4, 3)), 7, 7000)
+    bad = np.zeros(4, [(n, "<f4" if n == "red" else v.dtype[n]) for n in v.dtype.names])
+    write_ply(tmp_path / "a.ply", bad)
+    with pytest.raises(InputError, match="a.ply: PLY property red is float, expected uchar"):
+        read_ply(tmp_path / "a.ply")
+
+
+def test_windows_with_different_property_orders_merge(tmp_path):
+    from tests.conftest import write_drive
+    from text2pos.kitti360.reader import read_drive
+
+    rng = np.random.default_rng(2)
+    a = vertices(rng.uniform(0, 5, (40, 3)), 11, 11001)
+    b = vertices(rng.uniform(5, 10, (40, 3)), 21, 21000)
+    names = list(a.dtype.names)
+    overlap = a[:10]
+    resaved = _resave(np.concatenate([overlap, b]), names[::-1], {"intensity": "<f4"})
+    write_drive(tmp_path, "d", [a, resaved])
+    drive = read_drive(tmp_path, "d")
+    assert len(drive.xyz) == 80  # the 10 points both windows hold are merged
+    expect = np.concatenate([a, b])
+    np.testing.assert_array_equal(drive.semantic, expect["semantic"])
+    np.testing.assert_allclose(drive.xyz[:, 0], expect["x"])

@@ -5,11 +5,11 @@ import torch
 from tests.conftest import TINY_PRETRAIN
 from text2pos import config
 from text2pos.errors import InputError
+from text2pos.inputs.objects import normalize_object
 from text2pos.labels import CLASS_NAMES
+from text2pos.models.checkpoint import load_checkpoint, save_checkpoint
+from text2pos.models.ops import rotate_z
 from text2pos.models.pointnet2 import ObjectClassifier, PointNet2
-from text2pos.training import pretrain
-from text2pos.training.checkpoint import load_checkpoint, save_checkpoint
-from text2pos.training.objects import normalize_object
 
 
 def test_pointnet_shapes():
@@ -33,7 +33,7 @@ def test_normalize_object():
 
 def test_rotate_z():
     p = torch.tensor([[[1.0, 0, 0, 0.5, 0.5, 0.5]]])
-    r = pretrain.rotate_z(p, torch.tensor([np.pi / 2]))
+    r = rotate_z(p, torch.tensor([np.pi / 2]))
     torch.testing.assert_close(r[0, 0, :3], torch.tensor([0.0, 1.0, 0.0]), atol=1e-6, rtol=0)
     torch.testing.assert_close(r[..., 3:], p[..., 3:])
 
@@ -45,7 +45,7 @@ def pointnet_run(tiny_pointnet):
 
 def test_pretraining_learns(pointnet_run):
     ckpt = torch.load(pointnet_run, weights_only=True)
-    metrics = ckpt["metrics"]
+    metrics = ckpt["metrics"]["val"]
     # well above always answering the most frequent class
     assert metrics["accuracy"] > 0.5 and metrics["mean_class_accuracy"] > 0.4
     assert ckpt["config"] == config.to_dict(TINY_PRETRAIN)

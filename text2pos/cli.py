@@ -31,15 +31,19 @@ def _prepare_conf(args: argparse.Namespace) -> config_module.PrepareConfig:
         "seed": args.seed,
     }
     if args.splits:
-        overrides["splits"] = json.loads(Path(args.splits).read_text())
-    if args.set:
-        for item in args.set:
-            key, _, value = item.partition("=")
-            overrides[key] = json.loads(value)
-    return config_module.from_dict(
-        config_module.PrepareConfig,
-        {k: v for k, v in overrides.items() if v is not None},
-    )
+        overrides["splits"] = _read_json(Path(args.splits))
+    overrides = {k: v for k, v in overrides.items() if v is not None}
+    overrides.update(config_module.parse_overrides(args.set or []))
+    return config_module.replace(config_module.PrepareConfig(), **overrides)
+
+
+def _read_json(path: Path):
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError(f"{path}: does not exist") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise InputError(f"{path}: not JSON ({error})") from None
 
 
 def _prepare(args: argparse.Namespace) -> None:
@@ -63,27 +67,23 @@ def _plot_map(args: argparse.Namespace) -> None:
 
 
 def _export(args: argparse.Namespace) -> None:
-    from text2pos.kitti360 import kitti360pose
+    from text2pos.interop import kitti360pose
 
     out = kitti360pose.export(Path(args.data), Path(args.out))
     print(f"wrote KITTI360Pose pickles to {out}")
 
 
 def _import(args: argparse.Namespace) -> None:
-    from text2pos.kitti360 import kitti360pose
+    from text2pos.interop import kitti360pose
 
     out = kitti360pose.import_(Path(args.input), Path(args.data))
     print(f"wrote dataset to {out}")
 
 
 def _overrides(args: argparse.Namespace) -> dict:
-    overrides = {}
-    for item in args.set or []:
-        key, _, value = item.partition("=")
-        try:
-            overrides[key] = json.loads(value)
-        except json.JSONDecodeError:
-            overrides[key] = value
+    """``--set KEY=VALUE`` (dotted keys reach into nested configs) and the options that
+    override a config field of the same name."""
+    overrides = config_module.parse_overrides(args.set or [])
     for key in ("epochs", "seed", "device"):
         if getattr(args, key, None) is not None:
             overrides[key] = getattr(args, key)
@@ -222,7 +222,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="JSON file {train: [...], val: [...], test: [...]} (default: KITTI360/splits.json)",
     )
     p.add_argument(
-        "--set", action="append", metavar="KEY=JSON", help="any other PrepareConfig field"
+        "--set",
+        action="append",
+        metavar="KEY=JSON",
+        help="any other PrepareConfig field",
     )
     p.add_argument("--workers", type=int, default=1, help="scenes prepared in parallel processes")
     p.add_argument("--scheduler", help="Dask scheduler address tcp://HOST:PORT to send scenes to")
@@ -269,7 +272,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, help="override the preset's seed")
     p.add_argument("--device", choices=["cpu", "cuda"], help="default cpu")
     p.add_argument("--pointnet", help="RUN/pointnet.pt (coarse and fine)")
-    p.add_argument("--set", action="append", metavar="KEY=JSON", help="any other config field")
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=JSON",
+        help="any other config field; dotted keys reach into the model: model.dim=64",
+    )
     p.set_defaults(func=_train)
 
     p = sub.add_parser(

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from text2pos.errors import InputError
+from text2pos.io import write_json
 
 T = TypeVar("T")
 
@@ -53,17 +54,50 @@ def from_dict(cls: type[T], values: dict[str, Any]) -> T:
     return cls(**kwargs)
 
 
+def _deep_merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    merged = dict(base)
+    for key, value in overrides.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            value = _deep_merge(merged[key], value)
+        merged[key] = value
+    return merged
+
+
 def replace(conf: T, **overrides: Any) -> T:
-    """A copy of ``conf`` with overrides, checked like ``from_dict``."""
-    merged = to_dict(conf)
-    merged.update(overrides)
-    return from_dict(type(conf), merged)
+    """A copy of ``conf`` with overrides, checked like ``from_dict``. Nested configs are
+    merged, not replaced: ``replace(conf, model={"dim": 64})`` keeps the other fields of
+    ``conf.model``."""
+    return from_dict(type(conf), _deep_merge(to_dict(conf), overrides))
+
+
+def parse_overrides(items: list[str]) -> dict[str, Any]:
+    """``--set`` arguments ``KEY=VALUE`` as a nested dict for ``replace``. A dotted key
+    reaches into nested configs (``model.dim=64``); the value is JSON, or else a plain
+    string (``device=cuda``)."""
+    overrides: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--set {item!r}: expected KEY=VALUE")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        *parents, leaf = key.split(".")
+        node = overrides
+        for part in parents:
+            child = node.setdefault(part, {})
+            if not isinstance(child, dict):
+                raise ConfigError(f"--set {item!r}: {part} is set to a value and to fields")
+            node = child
+        if isinstance(value, dict) and isinstance(node.get(leaf), dict):
+            value = _deep_merge(node[leaf], value)
+        node[leaf] = value
+    return overrides
 
 
 def save(conf: Any, path: Path) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(to_dict(conf), indent=2, sort_keys=True) + "\n")
-    tmp.replace(path)
+    write_json(path, to_dict(conf))
 
 
 @dataclass(frozen=True)
@@ -205,8 +239,16 @@ class CoarseModelConfig:
     layers: int = 2
     size_embedding: bool = False  # instance log extent and point count
     sentence_dim: int = 384
+    loss: str = "ranking"  # ranking | infonce
+    margin: float = 0.35  # of the ranking loss
+    initial_temperature: float = 1.0  # the learned InfoNCE temperature starts here...
+    temperature_floor: float = 0.1  # ...and never goes below this
 
     def __post_init__(self) -> None:
+        if self.loss not in ("ranking", "infonce"):
+            raise ConfigError(f"loss: {self.loss!r} is not ranking or infonce")
+        if not 0 < self.temperature_floor <= self.initial_temperature:
+            raise ConfigError("temperatures: need 0 < temperature_floor <= initial_temperature")
         if self.cell_encoder not in ("edgeconv", "transformer"):
             raise ConfigError(f"cell_encoder: {self.cell_encoder!r} is not edgeconv or transformer")
         if self.text_encoder not in ("lstm", "sentence"):
@@ -218,10 +260,6 @@ class CoarseConfig:
     """Text-to-cell retrieval training (paper: Adam, batch 64, lr 1e-3, margin 0.35)."""
 
     model: CoarseModelConfig = CoarseModelConfig()
-    loss: str = "ranking"  # ranking | infonce
-    margin: float = 0.35
-    temperature: float = 0.1  # lowest InfoNCE temperature
-    initial_temperature: float = 1.0  # the learned temperature starts here
     hard_negatives: float = 0.0  # share of batches drawn from neighbouring cells
     epochs: int = 8  # the paper's 16, halved for 2 CPU cores
     batch_size: int = 64
@@ -230,17 +268,15 @@ class CoarseConfig:
     seed: int = 0
     device: str = "cpu"
 
-    def __post_init__(self) -> None:
-        if self.loss not in ("ranking", "infonce"):
-            raise ConfigError(f"loss: {self.loss!r} is not ranking or infonce")
-
 
 COARSE_PRESETS: dict[str, CoarseConfig] = {
     "paper": CoarseConfig(),
     # Chosen on the full synthetic city's validation split (README, "Choosing best"):
     # symmetric InfoNCE with a learned temperature from 0.2 (floor 0.05) beat the ranking
     # loss, the MiniLM text head, the transformer cell encoder and hard negatives.
-    "best": CoarseConfig(loss="infonce", initial_temperature=0.2, temperature=0.05),
+    "best": CoarseConfig(
+        model=CoarseModelConfig(loss="infonce", initial_temperature=0.2, temperature_floor=0.05)
+    ),
 }
 
 
@@ -255,6 +291,7 @@ class FineModelConfig:
     max_instances: int = 16  # the cell's instances are cut or padded to this many
     size_embedding: bool = False
     sentence_dim: int = 384
+    offset_weight: float = 1.0  # matcher: weight of the translation MSE next to matching
 
     def __post_init__(self) -> None:
         if self.kind not in ("matcher", "regressor"):
@@ -271,7 +308,6 @@ class FineConfig:
     epochs: int = 12  # the paper's 16, cut for 2 CPU cores
     batch_size: int = 32
     lr: float = 3e-4
-    offset_weight: float = 1.0  # weight of the translation MSE next to the matching loss
     augment: bool = True  # instance rotation (the paper uses no description augmentation here)
     seed: int = 0
     device: str = "cpu"

@@ -14,6 +14,11 @@ import numpy as np
 
 from text2pos import config
 from text2pos.config import EvaluateConfig
+from text2pos.dataset import prepare
+from text2pos.evaluation import evaluate, plots
+from text2pos.localize import Localizer
+from text2pos.synth import generate
+from text2pos.training import coarse, fine, pretrain
 
 # Reduced schedules: the point is the chain, not the figures (see the README for those).
 DEMO_PRETRAIN = config.replace(
@@ -25,12 +30,6 @@ DEMO_FINE = config.replace(config.FINE_PRESETS["best"], epochs=24)
 
 def main(out: Path, workers: int = 2, device: str = "cpu") -> Path:
     """Run the chain into ``out``; returns ``out/eval/summaries.json``."""
-    from text2pos.dataset import prepare
-    from text2pos.evaluation import evaluate, plots
-    from text2pos.localize import Localizer
-    from text2pos.synth import generate
-    from text2pos.training import coarse, fine, pretrain
-
     out = Path(out)
     city = generate.main(config.SYNTH_PRESETS["small"], out / "city")
     data = prepare.main(config.PrepareConfig(), city, out / "data", workers=workers)

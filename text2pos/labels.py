@@ -61,6 +61,31 @@ STUFF_CLASSES: tuple[str, ...] = (
     "vegetation",
     "terrain",
 )
+# One colour per class, close to the usual KITTI-360 palette.
+CLASS_COLORS: dict[str, str] = {
+    "building": "#b45a3c",
+    "pole": "#999999",
+    "traffic light": "#faaa1e",
+    "traffic sign": "#dcdc00",
+    "garage": "#64503c",
+    "stop": "#9664c8",
+    "smallpole": "#7a7a7a",
+    "lamp": "#ffd700",
+    "trash bin": "#6e3c8c",
+    "vending machine": "#ff3c6e",
+    "box": "#00c8c8",
+    "sidewalk": "#f423e8",
+    "road": "#804080",
+    "parking": "#faaaa0",
+    "wall": "#66669c",
+    "fence": "#be9999",
+    "guard rail": "#b4a5b4",
+    "bridge": "#966464",
+    "tunnel": "#965a00",
+    "vegetation": "#6b8e23",
+    "terrain": "#98fb98",
+}
+
 # Index 0 is padding, as in KITTI360Pose; class indices are stable across versions.
 CLASS_NAMES: tuple[str, ...] = ("pad", *INSTANCE_CLASSES, *STUFF_CLASSES)
 CLASS_INDEX: dict[str, int] = {name: i for i, name in enumerate(CLASS_NAMES)}

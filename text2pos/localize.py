@@ -22,20 +22,24 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from text2pos import config as config_module
-from text2pos.config import CoarseConfig, FineConfig
 from text2pos.dataset import schema
 from text2pos.errors import InputError
+from text2pos.inputs.database import (
+    CellDatabase,
+    embed_cells,
+    inference_rows,
+    load_scenes,
+    object_batch,
+    to_device,
+)
+from text2pos.inputs.features import file_digest
+from text2pos.inputs.text import TextInputs, read_sentence_cache
+from text2pos.io import save_npz
 from text2pos.labels import CLASS_NAMES, named_class
+from text2pos.models.checkpoint import load_model
 from text2pos.models.coarse import CoarseModel
 from text2pos.models.fine import FineModel
 from text2pos.models.text import LSTMTextEncoder, encode_tokens, tokenize
-from text2pos.training.checkpoint import load_checkpoint
-from text2pos.training.coarse import embed_cells
-from text2pos.training.data import SplitData, TextInputs, load_scenes, object_batch
-from text2pos.training.features import file_digest, read_sentence_cache
-from text2pos.training.fine import inference_rows
-from text2pos.training.loop import to_device
 
 MAX_CHARACTERS = 2000
 MAX_HINTS = 32
@@ -98,22 +102,11 @@ def parse_description(text: str, vocabulary: list[str] | None = None) -> list[st
 
 def _load_model(path: Path, kind: str, device: str):
     """The model of a coarse or fine checkpoint, its text inputs and the checkpoint extras."""
-    payload = load_checkpoint(path, kind)
-    extra = payload["extra"]
-    if kind == "coarse":
-        conf = config_module.from_dict(CoarseConfig, payload["config"])
-        model = CoarseModel(conf.model, len(extra["vocabulary"]), extra["feature_dim"])
-    else:
-        conf = config_module.from_dict(FineConfig, payload["config"])
-        model = FineModel(conf.model, len(extra["vocabulary"]), extra["feature_dim"])
-    try:
-        model.load_state_dict(payload["state_dict"])
-    except RuntimeError as error:
-        raise InputError(f"{path}: weights do not fit its config ({error})") from None
+    model, conf, extra = load_model(path, kind, device)
     text = TextInputs(conf.model.text_encoder, extra["vocabulary"])
     if text.kind == "sentence":  # the training run's embeddings of the training hints
         text.embeddings.update(read_sentence_cache(path.parent / "sentence_embeddings.npz"))
-    return model.to(device).eval(), text, extra
+    return model, text, extra
 
 
 def _pointnet_of(checkpoint: Path, extra: dict) -> Path:
@@ -169,7 +162,7 @@ class Localizer:
 
     def __init__(
         self,
-        database: SplitData,
+        database: CellDatabase,
         coarse: CoarseModel,
         coarse_text: TextInputs,
         cell_embeddings: np.ndarray,
@@ -295,9 +288,7 @@ class Localizer:
                 to_device(objects, self.device),
                 repeats=k,
             )
-            corner = db.cell_center_w[c] - db.cell_size[c, None] / 2
-            size = db.cell_size[c, None]
-            xy[part] = (corner + out["position"].cpu().numpy() * size).reshape(-1, k, 2)
+            xy[part] = db.to_world(c, out["position"].cpu().numpy()).reshape(-1, k, 2)
             for j, r in enumerate(rows):
                 rows_out[i + j // k, j % k, : len(r)] = r
             if "matches" in out:
@@ -309,7 +300,7 @@ class Localizer:
                 mean = np.where(
                     count > 0, (picked * (m >= 0)[..., None]).sum(1) / np.maximum(count, 1), 0.5
                 )
-                mean_xy[part] = (corner + mean * size).reshape(-1, k, 2)
+                mean_xy[part] = db.to_world(c, mean).reshape(-1, k, 2)
         result = {"xy": xy, "rows": rows_out}
         if self.fine.conf.kind == "matcher":
             result["matches"] = matches
@@ -347,7 +338,7 @@ def cell_index(
     coarse: Path,
     pointnet: Path,
     model: CoarseModel,
-    database: SplitData,
+    database: CellDatabase,
     device: str,
 ) -> np.ndarray:
     """Unit cell embeddings (C, D) float32 of ``database``, cached beside the checkpoint."""
@@ -368,7 +359,5 @@ def cell_index(
                 return f["embeddings"]
     embeddings = embed_cells(model, database, device).numpy().astype(np.float32)
     folder.mkdir(exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez(tmp, source=np.asarray(source), embeddings=embeddings)
-    tmp.replace(path)
+    save_npz(path, compressed=False, source=np.asarray(source), embeddings=embeddings)
     return embeddings

@@ -9,6 +9,7 @@ fewer than ``cell_min_objects`` objects are dropped. Membership of a point is ha
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +31,12 @@ class SceneIndex:
     objects: Objects
     graphs: dict[int, StuffGraph]
     bounds: np.ndarray
+
+    def points_in_box(self, o: int, box: np.ndarray) -> np.ndarray:
+        """Indices (increasing) of object o's points inside ``box``."""
+        if o in self.graphs:
+            return self.graphs[o].points_in_box(box)
+        return np.flatnonzero(in_box(self.objects.points(o)[0], box))
 
 
 def build_index(objects: Objects, conf: PrepareConfig, origin: np.ndarray) -> SceneIndex:
@@ -145,6 +152,23 @@ class Cells:
 
     def __len__(self) -> int:
         return len(self.boxes)
+
+    def block_labels(self, c: int, o: int) -> np.ndarray:
+        """The cluster labels of stuff object o's points in cell c (blocks are in cell order)."""
+        lo, hi = np.searchsorted(self.block_cell, [c, c + 1])
+        k = lo + int(np.flatnonzero(self.block_object[lo:hi] == o)[0])
+        return self.labels[self.block_offsets[k] : self.block_offsets[k + 1]]
+
+    def object_points(
+        self, c: int, j: int, points_in_box: Callable[[int, np.ndarray], np.ndarray]
+    ) -> np.ndarray:
+        """Indices, into its source object's points, of the points of cell c's j-th object:
+        the source's points in the cell, and of a stuff cluster only the cluster's.
+        ``points_in_box(o, box)``: the indices of object o's points inside a box."""
+        a = self.object_offsets[c]
+        o, k = int(self.object_source[a + j]), int(self.object_cluster[a + j])
+        idx = points_in_box(o, self.boxes[c])
+        return idx if k == 0 else idx[self.block_labels(c, o) == k]
 
 
 def build_cells(index: SceneIndex, boxes: np.ndarray, conf: PrepareConfig, progress=None) -> Cells:

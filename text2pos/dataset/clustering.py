@@ -44,6 +44,26 @@ def tile_keys(xy: np.ndarray, tile_m: float, origin: np.ndarray) -> np.ndarray:
     return tiles[:, 0] * KEY_STRIDE + tiles[:, 1]
 
 
+def points_in_box(
+    xyz: np.ndarray, keys: np.ndarray, tile_m: float, origin: np.ndarray, box: np.ndarray
+) -> np.ndarray:
+    """Indices (increasing) of the points with ``x0 <= x < x1`` and ``y0 <= y < y1``, for
+    points sorted by their tile ``keys`` (``tile_keys``): only the tiles under the box are
+    read. ``box``: (4,) ``x0, y0, x1, y1`` in world metres; tiles below the grid hold no
+    points, so the range is clamped at 0."""
+    x0, y0, x1, y1 = box
+    ox, oy = origin
+    tx0, tx1 = int(np.floor((x0 - ox) / tile_m)), int(np.floor((x1 - ox) / tile_m))
+    ty0, ty1 = int(np.floor((y0 - oy) / tile_m)), int(np.floor((y1 - oy) / tile_m))
+    tx = np.arange(max(tx0, 0), tx1 + 1)
+    lo = np.searchsorted(keys, tx * KEY_STRIDE + max(ty0, 0), "left")
+    hi = np.searchsorted(keys, tx * KEY_STRIDE + ty1, "right")
+    idx = _ranges(lo, hi)
+    xy = xyz[idx, :2].astype(np.float64)  # float32 stored points compare as float64
+    inside = (xy[:, 0] >= x0) & (xy[:, 0] < x1) & (xy[:, 1] >= y0) & (xy[:, 1] < y1)
+    return idx[inside]
+
+
 def tile_order(xyz: np.ndarray, tile_m: float, origin: np.ndarray) -> np.ndarray:
     """The permutation that sorts points by tile (stable, so deterministic)."""
     return np.argsort(tile_keys(xyz, tile_m, origin), kind="stable")
@@ -119,17 +139,7 @@ class StuffGraph:
 
         ``box``: (4,) ``x0, y0, x1, y1`` in world metres.
         """
-        x0, y0, x1, y1 = box
-        ox, oy = self.origin
-        tx0, tx1 = int(np.floor((x0 - ox) / self.tile_m)), int(np.floor((x1 - ox) / self.tile_m))
-        ty0, ty1 = int(np.floor((y0 - oy) / self.tile_m)), int(np.floor((y1 - oy) / self.tile_m))
-        tx = np.arange(max(tx0, 0), tx1 + 1)
-        lo = np.searchsorted(self.keys, tx * KEY_STRIDE + max(ty0, 0), "left")
-        hi = np.searchsorted(self.keys, tx * KEY_STRIDE + ty1, "right")
-        idx = _ranges(lo, hi)
-        xy = self.xyz[idx, :2]
-        inside = (xy[:, 0] >= x0) & (xy[:, 0] < x1) & (xy[:, 1] >= y0) & (xy[:, 1] < y1)
-        return idx[inside]
+        return points_in_box(self.xyz, self.keys, self.tile_m, self.origin, box)
 
     def tile_range(self, box: np.ndarray) -> tuple[int, int, int, int] | None:
         """The tiles ``tx0, tx1, ty0, ty1`` (inclusive) that make up ``box``, or None when the

@@ -163,11 +163,49 @@ class Queries:
     hint_best_offset_center: np.ndarray
     hint_best_offset_closest: np.ndarray
 
+    @classmethod
+    def from_rows(cls, rows: dict[str, list], num_hints: int) -> Queries:
+        """Queries from lists of per-position (``pose_*``), per-description (``desc_*``) and
+        per-description hint rows (``hint_*``, H entries each), with the stored dtypes."""
+        out = {}
+        for name in cls.__dataclass_fields__:
+            dtype = _DTYPES.get(name, np.float32)
+            if rows[name]:
+                out[name] = np.asarray(rows[name], dtype=dtype)
+            else:
+                out[name] = np.zeros(_empty_shape(name, num_hints), dtype=dtype)
+        return cls(**out)
+
     def texts(self) -> list[list[str]]:
         return [
             [hint_text(d, c, k) for d, c, k in zip(dirs, cols, cls)]
             for dirs, cols, cls in zip(self.hint_direction, self.hint_color, self.hint_class)
         ]
+
+
+_DTYPES = {
+    "pose_xy": np.float64,
+    "pose_location": np.int32,
+    "pose_cell": np.int32,
+    "desc_pose": np.int32,
+    "desc_strategy": np.int8,
+    "hint_source": np.int32,
+    "hint_cluster": np.int16,
+    "hint_class": np.int16,
+    "hint_color": np.int8,
+    "hint_direction": np.int8,
+    "hint_cell_object": np.int32,
+}  # the others are float32
+
+
+def _empty_shape(name: str, num_hints: int) -> tuple[int, ...]:
+    if name == "pose_xy":
+        return (0, 2)
+    if name in ("hint_rgb", "hint_center", "hint_closest"):
+        return (0, num_hints, 3)
+    if "offset" in name:
+        return (0, num_hints, 2)
+    return (0, num_hints) if name.startswith("hint_") else (0,)
 
 
 def ground_truth_cell(pose_xy: np.ndarray, boxes: np.ndarray, tree) -> int:
@@ -182,19 +220,6 @@ def ground_truth_cell(pose_xy: np.ndarray, boxes: np.ndarray, tree) -> int:
     return -1
 
 
-def cell_object_points(index: SceneIndex, cells, c: int, j: int) -> np.ndarray:
-    """Indices (into its source object's points) of cell c's j-th object."""
-    a = cells.object_offsets[c]
-    o, k = int(cells.object_source[a + j]), int(cells.object_cluster[a + j])
-    box = cells.boxes[c]
-    if k == 0:
-        xyz, _ = index.objects.points(o)
-        return np.flatnonzero(in_box(xyz, box))
-    block = np.flatnonzero((cells.block_cell == c) & (cells.block_object == o))[0]
-    labels = cells.labels[cells.block_offsets[block] : cells.block_offsets[block + 1]]
-    return index.graphs[o].points_in_box(box)[labels == k]
-
-
 def match_in_cell(
     index: SceneIndex, cells, c: int, seen: SeenObject, conf: PrepareConfig
 ) -> tuple[int, np.ndarray]:
@@ -206,7 +231,7 @@ def match_in_cell(
     same = np.flatnonzero(sources == seen.source)
     if seen.cluster == 0:
         return (
-            (int(same[0]), cell_object_points(index, cells, c, int(same[0])))
+            (int(same[0]), cells.object_points(c, int(same[0]), index.points_in_box))
             if len(same)
             else (-1, np.zeros(0, np.int64))
         )
@@ -214,7 +239,7 @@ def match_in_cell(
     for j in same:
         if clusters[j] == 0:
             continue
-        idx = cell_object_points(index, cells, c, int(j))
+        idx = cells.object_points(c, int(j), index.points_in_box)
         shared = len(np.intersect1d(idx, seen.point_idx, assume_unique=True))
         if shared > best_shared:
             best, best_shared, best_idx = int(j), shared, idx
@@ -302,34 +327,4 @@ def describe_scene(
                     hint["hint_best_offset_closest"].append(np.zeros(2))
             for name, values in hint.items():
                 rows[name].append(values)
-    dtypes = {
-        "pose_xy": np.float64,
-        "pose_location": np.int32,
-        "pose_cell": np.int32,
-        "desc_pose": np.int32,
-        "desc_strategy": np.int8,
-        "hint_source": np.int32,
-        "hint_cluster": np.int16,
-        "hint_class": np.int16,
-        "hint_color": np.int8,
-        "hint_direction": np.int8,
-        "hint_cell_object": np.int32,
-    }
-    shapes = {
-        "pose_xy": (0, 2),
-        "hint_rgb": (0, H, 3),
-        "hint_center": (0, H, 3),
-        "hint_closest": (0, H, 3),
-    }
-    out = {}
-    for name, values in rows.items():
-        dtype = dtypes.get(name, np.float32)
-        if values:
-            out[name] = np.asarray(values, dtype=dtype)
-        else:
-            shape = shapes.get(
-                name,
-                (0, H, 2) if "offset" in name else ((0, H) if name.startswith("hint_") else (0,)),
-            )
-            out[name] = np.zeros(shape, dtype=dtype)
-    return Queries(**out)
+    return Queries.from_rows(rows, H)

@@ -14,32 +14,8 @@ from matplotlib.patches import Patch, Rectangle  # noqa: E402
 
 from text2pos.dataset import schema  # noqa: E402
 from text2pos.errors import InputError  # noqa: E402
-from text2pos.labels import CLASS_NAMES  # noqa: E402
-
-# One colour per class, close to the usual KITTI-360 palette.
-CLASS_COLORS = {
-    "building": "#b45a3c",
-    "pole": "#999999",
-    "traffic light": "#faaa1e",
-    "traffic sign": "#dcdc00",
-    "garage": "#64503c",
-    "stop": "#9664c8",
-    "smallpole": "#7a7a7a",
-    "lamp": "#ffd700",
-    "trash bin": "#6e3c8c",
-    "vending machine": "#ff3c6e",
-    "box": "#00c8c8",
-    "sidewalk": "#f423e8",
-    "road": "#804080",
-    "parking": "#faaaa0",
-    "wall": "#66669c",
-    "fence": "#be9999",
-    "guard rail": "#b4a5b4",
-    "bridge": "#966464",
-    "tunnel": "#965a00",
-    "vegetation": "#6b8e23",
-    "terrain": "#98fb98",
-}
+from text2pos.io import atomic_path  # noqa: E402
+from text2pos.labels import CLASS_COLORS, CLASS_NAMES  # noqa: E402
 
 
 def plot_map(
@@ -107,8 +83,7 @@ def plot_map(
     if out.suffix.lower() != ".png":
         raise InputError(f"{out}: plot-map writes PNG; give a path ending in .png")
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp.png")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    with atomic_path(out, ".png") as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight")
     plt.close(fig)
-    tmp.replace(out)
     return out

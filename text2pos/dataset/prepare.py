@@ -29,14 +29,9 @@ from text2pos.dataset.descriptions import describe_scene
 from text2pos.dataset.objects import Objects, extract_objects
 from text2pos.dataset.stats import scene_stats, summarize, table
 from text2pos.errors import InputError
+from text2pos.io import write_json
 from text2pos.kitti360.reader import POSES_DIR, list_drives, read_drive, window_files
-
-# The KITTI360Pose split of the real KITTI-360 drives.
-KITTI360POSE_SPLITS = {
-    "train": [f"2013_05_28_drive_{d}_sync" for d in ("0000", "0002", "0004", "0006", "0007")],
-    "val": ["2013_05_28_drive_0010_sync"],
-    "test": [f"2013_05_28_drive_{d}_sync" for d in ("0003", "0005", "0009")],
-}
+from text2pos.kitti360.splits import KITTI360POSE_SPLITS
 
 
 def scene_short(scene: str) -> str:
@@ -105,7 +100,7 @@ def prepare_scene(root: str, scene: str, conf_dict: dict, out: str, progress: bo
     )
     stats = scene_stats(objects, cells, queries, drive.xyz[:, :2], trajectory)
     stats["input_fingerprint"] = input_fingerprint(Path(root), scene)
-    schema.write_json(schema.scene_dir(Path(out), scene) / "scene.json", stats)
+    write_json(schema.scene_dir(Path(out), scene) / "scene.json", stats)
     return stats
 
 
@@ -154,7 +149,7 @@ def main(
                 )
             shutil.rmtree(out / "scenes", ignore_errors=True)
     out.mkdir(parents=True, exist_ok=True)
-    schema.write_json(config_file, {**resolved, "source": str(root.resolve())})
+    write_json(config_file, {**resolved, "source": str(root.resolve())})
     todo = [s for s in scenes if not is_done(root, s, out)]
     conf_dict = config_module.to_dict(conf)
     if todo:
@@ -171,12 +166,12 @@ def main(
         else:
             for s in tqdm(todo, desc="scenes", unit="scene"):
                 prepare_scene(str(root), s, conf_dict, str(out))
-    schema.write_json(out / "splits.json", splits)
+    write_json(out / "splits.json", splits)
     per_scene = {
         s: json.loads((schema.scene_dir(out, s) / "scene.json").read_text()) for s in scenes
     }
     stats = summarize(per_scene, splits)
-    schema.write_json(out / "stats.json", stats)
+    write_json(out / "stats.json", stats)
     print(table(stats))
     return out
 

@@ -35,8 +35,9 @@ from typing import Any
 
 import numpy as np
 
+from text2pos import io
 from text2pos.dataset.cells import Cells, in_box
-from text2pos.dataset.clustering import KEY_STRIDE, tile_keys
+from text2pos.dataset.clustering import points_in_box, tile_keys
 from text2pos.dataset.descriptions import Queries
 from text2pos.dataset.objects import Objects
 from text2pos.errors import InputError
@@ -50,16 +51,8 @@ def scene_dir(data: Path, scene: str) -> Path:
 
 
 def save_npz(path: Path, **arrays: np.ndarray) -> None:
-    """Write a compressed npz atomically (temporary name, then rename)."""
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, schema_version=np.int32(SCHEMA_VERSION), **arrays)
-    tmp.replace(path)
-
-
-def write_json(path: Path, value: Any) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(value, indent=2, sort_keys=True) + "\n")
-    tmp.replace(path)
+    """Write a dataset npz (compressed, stamped with the schema version) atomically."""
+    io.save_npz(path, schema_version=np.int32(SCHEMA_VERSION), **arrays)
 
 
 def load_npz(path: Path) -> dict[str, np.ndarray]:
@@ -144,10 +137,10 @@ class Scene:
         self.cells = load_npz(d / "cells.npz")
         self.queries = load_npz(d / "queries.npz")
         self._keys: dict[int, np.ndarray] = {}
-        self._blocks = {
-            (int(c), int(o)): k
-            for k, (c, o) in enumerate(zip(self.cells["block_cell"], self.cells["block_object"]))
-        }
+        self._cells = Cells(
+            boxes=self.cells["box"],
+            **{k: self.cells[k] for k in Cells.__dataclass_fields__ if k != "boxes"},
+        )
 
     @property
     def num_cells(self) -> int:
@@ -172,16 +165,11 @@ class Scene:
             return np.flatnonzero(in_box(xyz.astype(np.float64), box))
         if o not in self._keys:
             self._keys[o] = tile_keys(xyz.astype(np.float64), tile_m, self.objects["origin"])
-        keys = self._keys[o]
-        ox, oy = self.objects["origin"]
-        tx = np.arange(
-            int(np.floor((box[0] - ox) / tile_m)), int(np.floor((box[2] - ox) / tile_m)) + 1
-        )
-        ty0, ty1 = int(np.floor((box[1] - oy) / tile_m)), int(np.floor((box[3] - oy) / tile_m))
-        lo = np.searchsorted(keys, tx * KEY_STRIDE + ty0, "left")
-        hi = np.searchsorted(keys, tx * KEY_STRIDE + ty1, "right")
-        idx = np.concatenate([np.arange(a, b) for a, b in zip(lo, hi)])
-        return idx[in_box(xyz[idx].astype(np.float64), box)]
+        return points_in_box(xyz, self._keys[o], tile_m, self.objects["origin"], box)
+
+    def cell_object_points(self, c: int, j: int) -> np.ndarray:
+        """Indices (increasing), into its source object's points, of cell c's j-th object."""
+        return self._cells.object_points(c, j, self._in_box)
 
     def cell(self, c: int) -> dict[str, Any]:
         """Cell c with its objects' points normalised to the cell (xy in [0, 1)).
@@ -196,13 +184,9 @@ class Scene:
         z0, z1 = cells["z_range"][c]
         a, b = cells["object_offsets"][c], cells["object_offsets"][c + 1]
         objects = []
-        for o, k in zip(cells["object_source"][a:b], cells["object_cluster"][a:b]):
+        for j, (o, k) in enumerate(zip(cells["object_source"][a:b], cells["object_cluster"][a:b])):
             xyz, rgb = self._object_points(int(o))
-            mask = self._in_box(int(o), box)
-            if k > 0:
-                block = self._blocks[(c, int(o))]
-                lo, hi = cells["block_offsets"][block], cells["block_offsets"][block + 1]
-                mask = mask[cells["labels"][lo:hi] == k]
+            mask = self.cell_object_points(c, j)
             pts = (xyz[mask].astype(np.float64) - [box[0], box[1], z0]) / size
             objects.append(
                 {

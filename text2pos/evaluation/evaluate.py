@@ -19,7 +19,6 @@ Variants (recall at top-k within eps metres):
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -28,17 +27,16 @@ from tqdm import tqdm
 from text2pos import config as config_module
 from text2pos.config import EvaluateConfig
 from text2pos.evaluation import plots
-from text2pos.evaluation.metrics import eps_key, errors_m, match_precision_recall, recall_at
 from text2pos.evaluation.report import markdown_report
+from text2pos.inputs.database import CellDatabase, description_hints, hint_positions
+from text2pos.io import save_npz, write_json, write_text
 from text2pos.localize import Localizer
-from text2pos.training.data import SplitData, description_hints
+from text2pos.metrics import eps_key, errors_m, match_precision_recall, recall_at
 
 
-def _nearest_in_cells(db: SplitData, cells: np.ndarray, truth_xy: np.ndarray) -> np.ndarray:
+def _nearest_in_cells(db: CellDatabase, cells: np.ndarray, truth_xy: np.ndarray) -> np.ndarray:
     """The point of each cell's square (Q, K) nearest to the truth (Q, 2) -> (Q, K, 2)."""
-    half = db.cell_size[cells][..., None] / 2
-    center = db.cell_center_w[cells]
-    return np.clip(truth_xy[:, None, :], center - half, center + half)
+    return db.to_world(cells, np.clip(db.to_cell_frame(cells, truth_xy[:, None, :]), 0, 1))
 
 
 def _with_truth_first(top: np.ndarray, truth: np.ndarray) -> np.ndarray:
@@ -56,7 +54,7 @@ def predict(localizer: Localizer, conf: EvaluateConfig) -> dict[str, np.ndarray]
     k = min(max(conf.top_k), db.num_cells)
     top, scores, fine_xy = [], [], []
     for i in tqdm(range(0, db.num_descriptions, conf.batch_size), desc="evaluate", unit="batch"):
-        hints, _ = description_hints(db, np.arange(i, min(i + conf.batch_size, len(db.desc_cell))))
+        hints = description_hints(db, np.arange(i, min(i + conf.batch_size, db.num_descriptions)))
         cells, s = localizer.retrieve(hints, k)
         top.append(cells)
         scores.append(s)
@@ -89,7 +87,7 @@ def ablations(
     top = predictions["top_cells"]
     q, k = top.shape
     desc_scene = db.cell_scene[truth][:, None]
-    hints, _ = description_hints(db, np.arange(q))
+    hints = description_hints(db, np.arange(q))
 
     def fine_in(cells: np.ndarray) -> dict[str, np.ndarray]:
         """``Localizer.fine_outputs`` in ``cells`` (Q, K), batch by batch."""
@@ -110,8 +108,7 @@ def ablations(
         oracle_xy, random_xy = oracle["xy"], fine_in(random_cells)["xy"]
     else:
         oracle_xy, random_xy = db.cell_center_w[oracle_cells], db.cell_center_w[random_cells]
-    half = db.cell_size[top][..., None] / 2
-    uniform = db.cell_center_w[top] + rng.uniform(-1, 1, size=(q, k, 2)) * half
+    uniform = db.to_world(top, rng.uniform(0, 1, size=(q, k, 2)))
     errors = {
         "coarse_oracle": errors_m(oracle_xy, truth_xy, oracle_same),
         "fine_oracle": errors_m(
@@ -128,7 +125,7 @@ def ablations(
     return errors, fine_stage(db, {key: v[:, 0] for key, v in oracle.items()}, conf)
 
 
-def fine_stage(db: SplitData, out: dict[str, np.ndarray], conf: EvaluateConfig) -> dict:
+def fine_stage(db: CellDatabase, out: dict[str, np.ndarray], conf: EvaluateConfig) -> dict:
     """The paper's fine-stage ablation: the ground-truth cell given, the share of queries
     within each threshold for the cell centre, the mean of the matched instances and the
     full fine estimate; and the match precision and recall of the matcher. ``out``: the
@@ -143,15 +140,8 @@ def fine_stage(db: SplitData, out: dict[str, np.ndarray], conf: EvaluateConfig) 
         distance = np.linalg.norm(xy - truth_xy, axis=-1)
         result[name] = {eps_key(e): float((distance < e).mean()) for e in conf.fine_thresholds_m}
     if "matches" in out:
-        # ground truth as positions in the rows the model saw
-        start = db.cell_offsets[db.desc_cell][:, None]
-        truth_rows = np.where(db.desc_hint_cell_object >= 0, start + db.desc_hint_cell_object, -2)
-        rows = out["rows"]
-        truth_pos = np.full(truth_rows.shape, -1)
-        for h in range(truth_rows.shape[1]):
-            hit = rows == truth_rows[:, h : h + 1]
-            truth_pos[:, h] = np.where(hit.any(1), hit.argmax(1), -1)
-        result["matching"] = match_precision_recall(out["matches"], truth_pos)
+        truth = hint_positions(db, np.arange(db.num_descriptions), out["rows"])
+        result["matching"] = match_precision_recall(out["matches"], truth)
     return result
 
 
@@ -167,9 +157,7 @@ def main(
         extra_errors, fine_ablation = ablations(localizer, predictions, conf)
     out.mkdir(parents=True, exist_ok=True)
     arrays = {**predictions, **{f"{k}_error_m": v for k, v in extra_errors.items()}}
-    tmp = out / "predictions.tmp.npz"
-    np.savez_compressed(tmp, **arrays)
-    tmp.replace(out / "predictions.npz")
+    save_npz(out / "predictions.npz", **arrays)
     recall = {
         "coarse": recall_at(predictions["coarse_error_m"], conf.top_k, conf.thresholds_m),
         "fine": recall_at(predictions["fine_error_m"], conf.top_k, conf.thresholds_m),
@@ -188,13 +176,10 @@ def main(
         summaries["fine_stage"] = fine_ablation
     config_module.save(conf, out / "evaluate_config.json")
     report = markdown_report(summaries)
-    (out / "report.tmp.md").write_text(report)
-    (out / "report.tmp.md").replace(out / "report.md")
+    write_text(out / "report.md", report)
     plots.recall_vs_threshold(predictions, conf.top_k, out / "recall_vs_threshold.png")
     examples = plots.pick_examples(predictions, conf.num_examples, conf.seed)
     plots.top3_figure(Path(data), localizer, predictions, examples, out / "top3.png")
-    tmp = out / "summaries.json.tmp"
-    tmp.write_text(json.dumps(summaries, indent=2) + "\n")  # keys in the paper's order
-    tmp.replace(out / "summaries.json")
+    write_json(out / "summaries.json", summaries, sort_keys=False)  # keys in the paper's order
     print(report)
     return out / "summaries.json"

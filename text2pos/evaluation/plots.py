@@ -13,15 +13,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
-from text2pos.dataset.plot import CLASS_COLORS  # noqa: E402
 from text2pos.dataset.schema import Scene  # noqa: E402
+from text2pos.io import atomic_path  # noqa: E402
+from text2pos.labels import CLASS_COLORS  # noqa: E402
 
 
 def _save(fig, path: Path) -> Path:
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=110)
+    with atomic_path(path, ".png") as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
-    tmp.replace(path)
     return path
 
 

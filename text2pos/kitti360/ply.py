@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from text2pos.errors import InputError
+from text2pos.io import write_bytes
 
 # The vertex properties of KITTI-360's accumulated static windows, in file order.
 KITTI360_VERTEX = np.dtype(
@@ -25,6 +26,18 @@ KITTI360_VERTEX = np.dtype(
     ]
 )
 REQUIRED = ("x", "y", "z", "red", "green", "blue", "semantic", "instance")
+# The numpy kinds a property may have in a file (floats for coordinates, bytes for colours,
+# integers for labels); a value of another kind is refused, not silently converted.
+_KINDS = {
+    **dict.fromkeys(("x", "y", "z", "confidence"), ("f4", "f8")),
+    **dict.fromkeys(("red", "green", "blue"), ("u1",)),
+    **dict.fromkeys(("semantic", "instance", "visible"), ("i1", "u1", "i2", "u2", "i4")),
+}
+_EXPECTED = {
+    **dict.fromkeys(("x", "y", "z", "confidence"), "float or double"),
+    **dict.fromkeys(("red", "green", "blue"), "uchar"),
+    **dict.fromkeys(("semantic", "instance", "visible"), "an integer of at most 32 bits"),
+}
 
 _PLY_TYPES = {
     "char": "i1",
@@ -50,11 +63,16 @@ _MAX_HEADER = 1 << 16
 
 
 def read_ply(path: Path) -> np.ndarray:
-    """Read the vertex element of a binary PLY file as a numpy structured array.
+    """Read the vertex element of a binary PLY file as a ``KITTI360_VERTEX`` array.
+
+    Properties are read by name, so files that list them in another order or carry extra
+    ones (as point-cloud tools write them when they re-save a window) read the same;
+    ``visible`` and ``confidence`` default to 1 when absent.
 
     Raises:
         InputError: naming the file, when it is not a PLY, is ASCII, truncated, lacks one of
-            the KITTI-360 properties, or holds non-finite coordinates.
+            the required KITTI-360 properties, has one of the wrong type, or holds
+            non-finite coordinates.
     """
     path = Path(path)
     with open(path, "rb") as f:
@@ -62,9 +80,10 @@ def read_ply(path: Path) -> np.ndarray:
     if not head.startswith(b"ply"):
         raise InputError(f"{path}: not a PLY file (does not start with 'ply')")
     end = head.find(b"end_header")
-    if end < 0:
+    newline = head.find(b"\n", end)
+    if end < 0 or newline < 0:
         raise InputError(f"{path}: PLY header has no 'end_header' (truncated or corrupt)")
-    body_start = head.index(b"\n", end) + 1
+    body_start = newline + 1
     lines = head[:end].decode("ascii", errors="replace").splitlines()
     fmt, elements = None, []
     for line in lines[1:]:
@@ -73,10 +92,12 @@ def read_ply(path: Path) -> np.ndarray:
             continue
         if words[0] == "format":
             fmt = words[1] if len(words) > 1 else ""
-        elif words[0] == "element" and len(words) == 3:
+        elif words[0] == "element" and len(words) == 3 and words[2].isdigit():
             elements.append((words[1], int(words[2]), []))
-        elif words[0] == "property" and elements:
+        elif words[0] == "property" and elements and len(words) >= 3:
             if words[1] == "list":
+                if not elements[-1][0] == "vertex":
+                    continue  # faces and the like: not read
                 raise InputError(f"{path}: list properties are not supported in point clouds")
             if words[1] not in _PLY_TYPES:
                 raise InputError(f"{path}: unknown PLY property type {words[1]!r}")
@@ -89,9 +110,18 @@ def read_ply(path: Path) -> np.ndarray:
         raise InputError(f"{path}: PLY has no leading 'vertex' element")
     _, count, props = elements[0]
     names = [name for name, _ in props]
+    if len(set(names)) != len(names):
+        raise InputError(f"{path}: PLY lists a vertex property twice")
     missing = [name for name in REQUIRED if name not in names]
     if missing:
         raise InputError(f"{path}: PLY lacks the property(ies) {', '.join(missing)}")
+    kinds = dict(props)
+    for name in KITTI360_VERTEX.names:
+        if name in kinds and kinds[name] not in _KINDS[name]:
+            raise InputError(
+                f"{path}: PLY property {name} is {_NUMPY_TO_PLY[kinds[name]]}, expected "
+                + _EXPECTED[name]
+            )
     order = "<" if fmt == "binary_little_endian" else ">"
     dtype = np.dtype([(name, order + kind) for name, kind in props])
     expected = body_start + count * dtype.itemsize
@@ -101,8 +131,12 @@ def read_ply(path: Path) -> np.ndarray:
             f"{path}: truncated PLY: header announces {count} vertices "
             f"({expected} bytes) but the file has {size} bytes"
         )
-    vertices = np.fromfile(path, dtype=dtype, count=count, offset=body_start)
-    vertices = vertices.astype(dtype.newbyteorder("<"), copy=False)
+    raw = np.fromfile(path, dtype=dtype, count=count, offset=body_start)
+    vertices = np.empty(count, KITTI360_VERTEX)
+    vertices["visible"], vertices["confidence"] = 1, 1.0
+    for name in KITTI360_VERTEX.names:
+        if name in kinds:
+            vertices[name] = raw[name]
     for axis in "xyz":
         if not np.isfinite(vertices[axis]).all():
             bad = int((~np.isfinite(vertices[axis])).sum())
@@ -120,8 +154,4 @@ def write_ply(path: Path, vertices: np.ndarray) -> None:
         header.append(f"property {_NUMPY_TO_PLY[kind]} {name}")
     header.append("end_header\n")
     le = vertices.astype(dtype.newbyteorder("<"), copy=False)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        f.write("\n".join(header).encode("ascii"))
-        f.write(le.tobytes())
-    tmp.replace(path)
+    write_bytes(path, "\n".join(header).encode("ascii") + le.tobytes())

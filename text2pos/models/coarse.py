@@ -8,15 +8,16 @@ ranking loss (margin 0.35) or symmetric InfoNCE with a temperature.
 
 from __future__ import annotations
 
-import numpy as np
+import math
+
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 from text2pos.config import CoarseModelConfig
 from text2pos.models.instance import InstanceEncoder
+from text2pos.models.layers import mlp
 from text2pos.models.ops import gather, knn
-from text2pos.models.pointnet2 import mlp
 from text2pos.models.text import LSTMTextEncoder, SentenceHintEncoder
 
 
@@ -60,7 +61,7 @@ class TransformerCellEncoder(nn.Module):
 
 
 class CoarseModel(nn.Module):
-    """Text and cell branches of the retrieval model."""
+    """Text and cell branches of the retrieval model, and its training loss."""
 
     def __init__(self, conf: CoarseModelConfig, vocabulary_size: int, feature_dim: int) -> None:
         super().__init__()
@@ -74,26 +75,39 @@ class CoarseModel(nn.Module):
             self.text = LSTMTextEncoder(vocabulary_size, conf.dim)
         else:
             self.text = SentenceHintEncoder(conf.sentence_dim, conf.dim, conf.layers)
-        # InfoNCE temperature, learned from 1.0 down to at most the configured one: a low
-        # fixed temperature from the first step collapses the embeddings of template text.
-        self.log_temperature = nn.Parameter(torch.zeros(()))
+        # The InfoNCE temperature is learned from ``initial_temperature`` and kept above
+        # ``temperature_floor``: a low fixed temperature from the first step collapses the
+        # embeddings of template text. Frozen for the ranking loss (DDP: no unused parameter).
+        self.log_temperature = nn.Parameter(
+            torch.tensor(math.log(conf.initial_temperature)), requires_grad=conf.loss == "infonce"
+        )
 
-    def temperature(self, lowest: float) -> torch.Tensor:
-        return self.log_temperature.clamp(min=float(np.log(lowest))).exp()
+    def temperature(self) -> torch.Tensor:
+        return self.log_temperature.clamp(min=math.log(self.conf.temperature_floor)).exp()
 
     def forward(
         self, text: dict[str, torch.Tensor], cells: dict[str, torch.Tensor]
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Embeddings (B, dim) of B descriptions and of their B cells (see below)."""
-        return self.encode_text(text), self.encode_cells(cells)
+    ) -> dict[str, torch.Tensor]:
+        """Inputs: ``text``, the inputs of ``encode_text`` for B descriptions; ``cells``, the
+        inputs of ``encode_cells`` for their B cells.
+        Returns: ``text`` (B, dim) and ``cells`` (B, dim) unit embeddings."""
+        return {"text": self.encode_text(text), "cells": self.encode_cells(cells)}
 
     def encode_cells(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         """Cells: the inputs of ``InstanceEncoder`` and ``mask`` (B, N) -> (B, dim), unit norm."""
         return F.normalize(self.cell(self.instances(batch), batch["mask"]), dim=-1)
 
     def encode_text(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        """Descriptions: ``tokens`` (B, H, L) or ``hint_embeddings`` (B, H, S) -> (B, dim)."""
-        return F.normalize(self.text(batch)[0], dim=-1)
+        """Descriptions: ``tokens`` (B, H, L), ``hint_states`` (B, H, 2 * dim) or
+        ``hint_embeddings`` (B, H, S) -> (B, dim), unit norm."""
+        return F.normalize(self.text(batch)["description"], dim=-1)
+
+    def loss(self, outputs: dict[str, torch.Tensor], same: torch.Tensor) -> torch.Tensor:
+        """The configured loss of ``forward``'s outputs for B matching pairs; ``same`` (B, B)
+        is True where descriptions i and j share a cell (those pairs are not negatives)."""
+        if self.conf.loss == "ranking":
+            return ranking_loss(outputs["text"], outputs["cells"], same, self.conf.margin)
+        return info_nce_loss(outputs["text"], outputs["cells"], same, self.temperature())
 
 
 def ranking_loss(
@@ -114,7 +128,10 @@ def ranking_loss(
 
 
 def info_nce_loss(
-    text: torch.Tensor, cells: torch.Tensor, same: torch.Tensor, temperature: float
+    text: torch.Tensor,
+    cells: torch.Tensor,
+    same: torch.Tensor,
+    temperature: float | torch.Tensor,
 ) -> torch.Tensor:
     """Symmetric InfoNCE: cross-entropy of each description over the batch's cells and of
     each cell over the descriptions; other pairs of the same cell are left out."""

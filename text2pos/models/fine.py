@@ -19,7 +19,10 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from text2pos.models.pointnet2 import mlp
+from text2pos.config import FineModelConfig
+from text2pos.models.instance import InstanceEncoder
+from text2pos.models.layers import mlp
+from text2pos.models.text import LSTMTextEncoder, SentenceHintEncoder
 
 NEG = -1e9  # a finite -inf, so that masked rows and columns give no NaN
 
@@ -187,10 +190,7 @@ class HintRegressor(nn.Module):
 class FineModel(nn.Module):
     """Instance and text encoders with the matcher or the regressor on top."""
 
-    def __init__(self, conf, vocabulary_size: int, feature_dim: int) -> None:
-        from text2pos.models.instance import InstanceEncoder
-        from text2pos.models.text import LSTMTextEncoder, SentenceHintEncoder
-
+    def __init__(self, conf: FineModelConfig, vocabulary_size: int, feature_dim: int) -> None:
         super().__init__()
         self.conf = conf
         self.instances = InstanceEncoder(feature_dim, conf.dim, with_size=conf.size_embedding)
@@ -207,10 +207,12 @@ class FineModel(nn.Module):
         self, text: dict[str, torch.Tensor], cells: dict[str, torch.Tensor], repeats: int = 1
     ) -> dict[str, torch.Tensor]:
         """``text``: the text encoder's inputs for B / ``repeats`` descriptions of H hints;
-        ``cells``: a padded batch of B cells (``training.data`` layout), ``repeats``
-        consecutive cells per description (the top-k cells of a query share its text
-        encoding). Returns the head's outputs."""
-        hints = self.text(text)[1].repeat_interleave(repeats, dim=0)
+        ``cells``: a padded batch of B cells (the layout of ``InstanceEncoder`` and ``mask``
+        (B, N)), ``repeats`` consecutive cells per description (the top-k cells of a query
+        share its text encoding). Returns the head's outputs (``HintMatcher`` or
+        ``HintRegressor``) and ``hint_mask`` (B, H), True for the real hints (all of them:
+        every description of a batch has H hints)."""
+        hints = self.text(text)["hints"].repeat_interleave(repeats, dim=0)
         data = {
             "hints": hints,
             "hint_mask": torch.ones(hints.shape[:2], dtype=torch.bool, device=hints.device),
@@ -218,4 +220,28 @@ class FineModel(nn.Module):
             "object_mask": cells["mask"],
             "centers": cells["center"][..., :2],
         }
-        return self.head(data)
+        return {**self.head(data), "hint_mask": data["hint_mask"]}
+
+    def loss(
+        self,
+        outputs: dict[str, torch.Tensor],
+        object_mask: torch.Tensor,
+        matches: torch.Tensor,
+        pose: torch.Tensor,
+        offsets: torch.Tensor,
+    ) -> torch.Tensor:
+        """The training loss of ``forward``'s outputs. Regressor: squared error of the
+        position. Matcher: SuperGlue's matching loss plus ``offset_weight`` times the squared
+        error of the translations of the hints with a ground-truth match.
+
+        ``object_mask`` (B, N) the cells' real instances; ``matches`` (B, H) each hint's
+        instance (-1: unmatched); ``pose`` (B, 2) and ``offsets`` (B, H, 2) (pose minus the
+        matched instance's centre) in the cell frame."""
+        if self.conf.kind == "regressor":
+            return ((outputs["position"] - pose) ** 2).sum(-1).mean()
+        loss = matching_loss(outputs["log_assignment"], matches, outputs["hint_mask"], object_mask)
+        matched = matches >= 0
+        if matched.any():
+            translation_error = ((outputs["translation"] - offsets) ** 2).sum(-1)[matched].mean()
+            loss = loss + self.conf.offset_weight * translation_error
+        return loss

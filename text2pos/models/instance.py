@@ -6,7 +6,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from text2pos.models.pointnet2 import mlp
+from text2pos.models.layers import mlp
 
 
 class InstanceEncoder(nn.Module):

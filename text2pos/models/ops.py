@@ -1,4 +1,5 @@
-"""Point-cloud ops in plain torch: farthest point sampling, ball query, k nearest neighbours.
+"""Point-cloud ops in plain torch: farthest point sampling, ball query, k nearest neighbours,
+rotation about z.
 
 Dense padded batches: ``xyz`` is (B, N, 3) with ``lengths`` (B,) valid points per row; the
 rows past ``lengths[b]`` are padding and never returned. These replace torch_geometric's
@@ -79,3 +80,10 @@ def gather(points: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
     flat = idx.reshape(b, -1)
     out = torch.gather(points, 1, flat[..., None].expand(-1, -1, points.shape[-1]))
     return out.reshape(*idx.shape, points.shape[-1])
+
+
+def rotate_z(points: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
+    """Rotate the xyz of points (B, N, 6) about z by angle (B,) radians."""
+    c, s = torch.cos(angle)[:, None], torch.sin(angle)[:, None]
+    x, y = points[..., 0], points[..., 1]
+    return torch.cat([torch.stack([c * x - s * y, s * x + c * y], -1), points[..., 2:]], -1)

@@ -13,17 +13,8 @@ import torch
 from torch import nn
 
 from text2pos.config import PointNetConfig
+from text2pos.models.layers import mlp
 from text2pos.models.ops import ball_query, farthest_point_sample, gather
-
-
-def mlp(dims: list[int], last_activation: bool = True) -> nn.Sequential:
-    """Linear layers with ReLU between them (and after the last one if asked)."""
-    layers: list[nn.Module] = []
-    for i in range(len(dims) - 1):
-        layers.append(nn.Linear(dims[i], dims[i + 1]))
-        if i < len(dims) - 2 or last_activation:
-            layers.append(nn.ReLU())
-    return nn.Sequential(*layers)
 
 
 class SetAbstraction(nn.Module):

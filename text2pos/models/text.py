@@ -54,18 +54,23 @@ class LSTMTextEncoder(nn.Module):
         _, (state, _) = self.word_lstm(packed)
         return torch.cat([state[0], state[1]], dim=-1)
 
-    def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """Inputs: ``tokens`` (B, H, L) word ids (0 = padding), or ``hint_states``
         (B, H, 2 * dim), the hints already through ``encode_hints``.
-        Returns: description (B, dim) and hints (B, H, dim)."""
+        Returns: ``description`` (B, dim) and ``hints`` (B, H, dim)."""
         if "hint_states" in batch:
             hint = batch["hint_states"]
         else:
+            # Descriptions share most of their hints (templates, a few hundred distinct):
+            # the word LSTM runs once per distinct hint of the batch.
             b, h, length = batch["tokens"].shape
-            hint = self.encode_hints(batch["tokens"].reshape(b * h, length)).reshape(b, h, -1)
+            distinct, inverse = torch.unique(
+                batch["tokens"].reshape(b * h, length), dim=0, return_inverse=True
+            )
+            hint = self.encode_hints(distinct)[inverse].reshape(b, h, -1)
         _, (state, _) = self.hint_lstm(hint)
         description = self.out(torch.cat([state[0], state[1]], dim=-1))
-        return description, self.out(hint)
+        return {"description": description, "hints": self.out(hint)}
 
 
 class SentenceHintEncoder(nn.Module):
@@ -89,12 +94,12 @@ class SentenceHintEncoder(nn.Module):
         )
         self.out = nn.Linear(dim, dim)
 
-    def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """Inputs: ``hint_embeddings`` (B, H, sentence_dim).
-        Returns: description (B, dim) and hints (B, H, dim)."""
+        Returns: ``description`` (B, dim) and ``hints`` (B, H, dim)."""
         standard = (batch["hint_embeddings"] - self.mean) / self.std
         hints = self.transformer(self.inp(standard))
-        return self.out(hints.max(dim=1).values), hints
+        return {"description": self.out(hints.max(dim=1).values), "hints": hints}
 
     @torch.no_grad()
     def set_statistics(self, embeddings: torch.Tensor) -> None:

@@ -32,9 +32,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from text2pos.dataset import schema
-from text2pos.dataset.plot import CLASS_COLORS
 from text2pos.errors import InputError
-from text2pos.labels import CLASS_NAMES
+from text2pos.labels import CLASS_COLORS, CLASS_NAMES
 from text2pos.localize import MAX_CHARACTERS, MAX_K, Localizer, parse_description
 
 STATIC = Path(__file__).parent / "static"
@@ -99,15 +98,14 @@ def create_app(localizer: Localizer, data: Path, max_points: int = 60_000) -> Fa
     points_cache: dict[str, dict] = {}
     maps = []
     for s, scene in enumerate(db.scenes):
-        cells = db.cell_scene == s
-        half = db.cell_size[cells, None] / 2
-        lo = (db.cell_center_w[cells] - half).min(0)
-        hi = (db.cell_center_w[cells] + half).max(0)
+        cells = np.flatnonzero(db.cell_scene == s)
+        boxes = db.cell_box(cells)
+        lo, hi = boxes[:, :2].min(0), boxes[:, 2:].max(0)
         maps.append(
             {
                 "scene": scene,
                 "extent": [float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])],
-                "num_cells": int(cells.sum()),
+                "num_cells": len(cells),
             }
         )
     rng = np.random.default_rng(0)
@@ -171,8 +169,7 @@ def create_app(localizer: Localizer, data: Path, max_points: int = 60_000) -> Fa
         )
         out = []
         for a in answers:
-            center, half = db.cell_center_w[a.cell_index], db.cell_size[a.cell_index] / 2
-            box = [center[0] - half, center[1] - half, center[0] + half, center[1] + half]
+            box = [float(v) for v in db.cell_box(a.cell_index)]
             out.append(
                 AnswerOut(
                     rank=a.rank,

@@ -21,6 +21,7 @@ from tqdm import tqdm
 
 from text2pos import config as config_module
 from text2pos.config import SynthConfig
+from text2pos.io import atomic_path, write_json
 from text2pos.kitti360.ply import KITTI360_VERTEX, write_ply
 from text2pos.kitti360.reader import POSES_DIR, SEMANTICS_DIR
 from text2pos.synth.city import PointSet, build_junctions, build_street, make_styles, scan
@@ -74,9 +75,8 @@ def write_drive(root: Path, name: str, vertices: np.ndarray, poses: np.ndarray, 
     pose_dir = root / POSES_DIR / name
     pose_dir.mkdir(parents=True, exist_ok=True)
     rows = np.column_stack([np.arange(num_frames), poses.reshape(num_frames, 12)])
-    tmp = pose_dir / "poses.txt.tmp"
-    np.savetxt(tmp, rows, fmt=["%d"] + ["%.9f"] * 12)
-    tmp.replace(pose_dir / "poses.txt")
+    with atomic_path(pose_dir / "poses.txt") as tmp:
+        np.savetxt(tmp, rows, fmt=["%d"] + ["%.9f"] * 12)
 
 
 def main(conf: SynthConfig, out: Path, overwrite: bool = False) -> Path:
@@ -106,7 +106,7 @@ def main(conf: SynthConfig, out: Path, overwrite: bool = False) -> Path:
         vertices, poses = district(conf, index, length)
         write_drive(tmp, drive_name(index), vertices, poses, conf)
         splits[split].append(drive_name(index))
-    (tmp / "splits.json").write_text(json.dumps(splits, indent=2) + "\n")
+    write_json(tmp / "splits.json", splits, sort_keys=False)
     config_module.save(conf, tmp / "synth_config.json")
     if out.exists():
         shutil.rmtree(out)

@@ -15,21 +15,28 @@ import torch
 from scipy.spatial import cKDTree
 
 from text2pos.config import CoarseConfig
-from text2pos.models.coarse import CoarseModel, info_nce_loss, ranking_loss
-from text2pos.training import distributed
-from text2pos.training.data import (
-    SplitData,
-    TextInputs,
+from text2pos.inputs.database import (
+    CellDatabase,
     cell_batch,
     description_hints,
-    standardize_sentences,
+    embed_cells,
+    to_device,
 )
-from text2pos.training.loop import fit, optimizer_step, run_extra, start_run, to_device
+from text2pos.inputs.text import TextInputs
+from text2pos.models.coarse import CoarseModel
+from text2pos.training import augment, distributed
+from text2pos.training.loop import (
+    fit,
+    optimizer_step,
+    run_extra,
+    standardize_sentences,
+    start_run,
+)
 
 RECALL_AT = (1, 5, 10)
 
 
-def batches(split: SplitData, conf: CoarseConfig, rng: np.random.Generator) -> list[np.ndarray]:
+def batches(split: CellDatabase, conf: CoarseConfig, rng: np.random.Generator) -> list[np.ndarray]:
     """Description indices of each batch of one epoch."""
     order = rng.permutation(split.num_descriptions)
     out = [order[i : i + conf.batch_size] for i in range(0, len(order), conf.batch_size)]
@@ -46,28 +53,14 @@ def batches(split: SplitData, conf: CoarseConfig, rng: np.random.Generator) -> l
 
 
 @torch.no_grad()
-def embed_cells(model: CoarseModel, split: SplitData, device: str, batch: int = 256):
-    """Unit embeddings (C, dim) of every cell of a split (rotation 0, no flips)."""
-    model.eval()
-    return torch.cat(
-        [
-            model.encode_cells(
-                to_device(cell_batch(split, np.arange(i, min(i + batch, split.num_cells))), device)
-            ).cpu()
-            for i in range(0, split.num_cells, batch)
-        ]
-    )
-
-
-@torch.no_grad()
 def embed_split(
-    model: CoarseModel, split: SplitData, text: TextInputs, device: str, batch: int = 256
-):
+    model: CoarseModel, split: CellDatabase, text: TextInputs, device: str, batch: int = 256
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Unit embeddings of every cell (C, dim) and every description (D, dim) of a split."""
     model.eval()
     descriptions = []
     for i in range(0, split.num_descriptions, batch):
-        hints, _ = description_hints(split, np.arange(i, min(i + batch, split.num_descriptions)))
+        hints = description_hints(split, np.arange(i, min(i + batch, split.num_descriptions)))
         descriptions.append(model.encode_text(to_device(text(hints), device)).cpu())
     return embed_cells(model, split, device, batch), torch.cat(descriptions)
 
@@ -85,18 +78,15 @@ def retrieval_recall(
 def batch_loss(
     model: CoarseModel,
     trained: torch.nn.Module,
-    conf: CoarseConfig,
     text_inputs: dict[str, torch.Tensor],
     cell_inputs: dict[str, torch.Tensor],
     cells: np.ndarray,
 ) -> torch.Tensor:
-    """The loss of B descriptions and their ground-truth cells (ids ``cells`` (B,): pairs
-    that share a cell are not negatives). ``trained`` is ``model`` or its DDP wrapper."""
-    text_emb, cell_emb = trained(text_inputs, cell_inputs)
-    same = torch.from_numpy(cells[:, None] == cells[None, :]).to(text_emb.device)
-    if conf.loss == "ranking":
-        return ranking_loss(text_emb, cell_emb, same, conf.margin)
-    return info_nce_loss(text_emb, cell_emb, same, model.temperature(conf.temperature))
+    """The model's loss on B descriptions and their ground-truth cells (ids ``cells`` (B,):
+    pairs that share a cell are not negatives). ``trained`` is ``model`` or its DDP wrapper."""
+    outputs = trained(text_inputs, cell_inputs)
+    same = torch.from_numpy(cells[:, None] == cells[None, :]).to(outputs["text"].device)
+    return model.loss(outputs, same)
 
 
 def main(conf: CoarseConfig, data: Path, pointnet: Path, out: Path) -> Path:
@@ -105,28 +95,23 @@ def main(conf: CoarseConfig, data: Path, pointnet: Path, out: Path) -> Path:
     run = start_run(conf, data, pointnet, out)
     train, val, text, rng = run.train, run.val, run.text, run.rng
     model = CoarseModel(conf.model, len(run.vocabulary), train.features.shape[-1]).to(conf.device)
-    standardize_sentences(model.text, text, train)
-    with torch.no_grad():
-        model.log_temperature.fill_(float(np.log(conf.initial_temperature)))
-    model.log_temperature.requires_grad_(conf.loss == "infonce")  # DDP: no unused parameters
+    standardize_sentences(model.text, run)
     trained = distributed.wrap(model)
     optimizer = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=conf.lr)
     rotations = train.features.shape[0]
 
     def step(descriptions: np.ndarray) -> torch.Tensor:
         cells = train.desc_cell[descriptions]
-        b = len(descriptions)
-        flip_x = rng.random(b) < 0.5 if conf.augment else None
-        flip_y = rng.random(b) < 0.5 if conf.augment else None
-        rotation = rng.integers(rotations, size=b) if conf.augment else None
-        hints, _ = description_hints(
-            train, descriptions, flip_x, flip_y, rng if conf.augment else None
-        )
-        cell_inputs = cell_batch(train, cells, rotation, flip_x, flip_y)
+        hints = description_hints(train, descriptions)
+        if conf.augment:
+            aug = augment.draw(rng, len(descriptions), len(hints[0]), rotations)
+            hints = augment.augment_hints(hints, aug)
+            cell_inputs = augment.flip_centers(cell_batch(train, cells, aug.rotation), aug)
+        else:
+            cell_inputs = cell_batch(train, cells)
         loss = batch_loss(
             model,
             trained,
-            conf,
             to_device(text(hints), conf.device),
             to_device(cell_inputs, conf.device),
             cells,

@@ -2,7 +2,7 @@
 
 Each sample is a description and its ground-truth cell, cut to ``max_instances`` instances:
 while training the hinted instances first, then random others; for validation the objects
-the pipeline would give the model (``inference_rows``: no ground truth). The matcher
+the pipeline would give the model (``inputs.database.inference_rows``: no ground truth). The matcher
 learns the hint-to-instance assignment (SuperGlue's loss) and the translation from each
 matched instance's centre to the position (MSE); the regressor learns the position (MSE).
 Validation: localization error in metres in the ground-truth cell.
@@ -16,38 +16,33 @@ import numpy as np
 import torch
 
 from text2pos.config import FineConfig
-from text2pos.evaluation.metrics import match_precision_recall
-from text2pos.labels import named_class
-from text2pos.models.fine import FineModel, matching_loss
-from text2pos.training import distributed
-from text2pos.training.data import (
-    SplitData,
-    TextInputs,
+from text2pos.inputs.database import (
+    CellDatabase,
     description_hints,
+    hint_positions,
+    inference_rows,
     object_batch,
-    standardize_sentences,
+    to_device,
 )
-from text2pos.training.loop import fit, optimizer_step, run_extra, start_run, to_device
-
-
-def inference_rows(
-    split: SplitData, cells: np.ndarray, hints: list[list[str]], max_instances: int
-) -> list[np.ndarray]:
-    """The object rows the fine model sees in each cell at inference, where the hinted
-    objects are unknown: objects of a class that one of the hints names first, then the
-    others, each group largest (most points) first; at most ``max_instances``."""
-    rows = []
-    for c, sentences in zip(cells, hints):
-        start, stop = split.cell_offsets[c], split.cell_offsets[c + 1]
-        named = np.isin(split.class_index[start:stop], [named_class(s) for s in sentences])
-        order = np.lexsort((-split.log_count[start:stop], ~named))
-        rows.append(start + order[:max_instances])
-    return rows
+from text2pos.inputs.text import TextInputs
+from text2pos.metrics import match_precision_recall
+from text2pos.models.fine import FineModel
+from text2pos.training import distributed
+from text2pos.training.loop import (
+    fit,
+    optimizer_step,
+    run_extra,
+    standardize_sentences,
+    start_run,
+)
 
 
 def fine_samples(
-    split: SplitData, descriptions: np.ndarray, max_instances: int, rng: np.random.Generator | None
-):
+    split: CellDatabase,
+    descriptions: np.ndarray,
+    max_instances: int,
+    rng: np.random.Generator | None,
+) -> tuple[list[np.ndarray], torch.Tensor, torch.Tensor]:
     """Object rows per description in its ground-truth cell, ground-truth matches (B, H) as
     positions in those rows (-1: unmatched), poses in the cell frame (B, 2).
 
@@ -55,8 +50,7 @@ def fine_samples(
     (``rng`` None): the rows of ``inference_rows``, as the pipeline will see them."""
     cells = split.desc_cell[descriptions]
     if rng is None:
-        hints = [[str(h) for h in split.desc_hints[d]] for d in descriptions]
-        rows = inference_rows(split, cells, hints, max_instances)
+        rows = inference_rows(split, cells, description_hints(split, descriptions), max_instances)
     else:
         rows = []
         for d, c in zip(descriptions, cells):
@@ -64,45 +58,30 @@ def fine_samples(
             hinted = [int(j) for j in dict.fromkeys(split.desc_hint_cell_object[d]) if j >= 0]
             others = rng.permutation([j for j in range(stop - start) if j not in hinted])
             rows.append(start + np.asarray(hinted + others.tolist(), np.int64)[:max_instances])
-    matches = []
-    for d, c, r in zip(descriptions, cells, rows):
-        position = {int(j) - int(split.cell_offsets[c]): i for i, j in enumerate(r)}
-        matches.append([position.get(int(j), -1) for j in split.desc_hint_cell_object[d]])
-    corner = split.cell_center_w[cells] - split.cell_size[cells, None] / 2
-    pose = (split.desc_pose_w[descriptions] - corner) / split.cell_size[cells, None]
-    return rows, torch.tensor(matches, dtype=torch.long), torch.from_numpy(pose.astype(np.float32))
+    matches = torch.from_numpy(hint_positions(split, descriptions, rows))
+    pose = split.to_cell_frame(cells, split.desc_pose_w[descriptions]).astype(np.float32)
+    return rows, matches, torch.from_numpy(pose)
 
 
 def batch_loss(
+    model: FineModel,
     trained: torch.nn.Module,
-    conf: FineConfig,
     text_inputs: dict[str, torch.Tensor],
     cells: dict[str, torch.Tensor],
     matches: torch.Tensor,
     pose: torch.Tensor,
     offsets: torch.Tensor,
 ) -> torch.Tensor:
-    """Regressor: squared error of the position. Matcher: SuperGlue's matching loss plus the
-    squared error of the translations of the hints with a ground-truth match.
-
-    ``trained``: the model or its DDP wrapper; ``cells``: the inputs of ``object_batch``;
-    matches (B, H); pose (B, 2) and offsets (B, H, 2) (pose minus matched centre) in the
-    cell frame."""
-    out = trained(text_inputs, cells)
-    if conf.model.kind == "regressor":
-        return ((out["position"] - pose) ** 2).sum(-1).mean()
-    hint_mask = torch.ones_like(matches, dtype=torch.bool)
-    loss = matching_loss(out["log_assignment"], matches, hint_mask, cells["mask"])
-    matched = matches >= 0
-    if matched.any():
-        translation_error = ((out["translation"] - offsets) ** 2).sum(-1)[matched].mean()
-        loss = loss + conf.offset_weight * translation_error
-    return loss
+    """The model's loss (``FineModel.loss``) on a batch. ``trained``: the model or its DDP
+    wrapper; ``cells``: the inputs of ``object_batch``; matches (B, H); pose (B, 2) and
+    offsets (B, H, 2) (pose minus matched centre) in the cell frame."""
+    outputs = trained(text_inputs, cells)
+    return model.loss(outputs, cells["mask"], matches, pose, offsets)
 
 
 @torch.no_grad()
 def evaluate(
-    model: FineModel, split: SplitData, text: TextInputs, conf: FineConfig, batch: int = 256
+    model: FineModel, split: CellDatabase, text: TextInputs, conf: FineConfig, batch: int = 256
 ) -> dict:
     """Localization error (metres) in the ground-truth cell, and for the matcher the
     precision and recall of its hint-to-instance matches."""
@@ -111,7 +90,7 @@ def evaluate(
     for i in range(0, split.num_descriptions, batch):
         d = np.arange(i, min(i + batch, split.num_descriptions))
         rows, matches, pose = fine_samples(split, d, conf.model.max_instances, None)
-        hints, _ = description_hints(split, d)
+        hints = description_hints(split, d)
         out = model(
             to_device(text(hints), conf.device), to_device(object_batch(split, rows), conf.device)
         )
@@ -139,7 +118,7 @@ def main(conf: FineConfig, data: Path, pointnet: Path, out: Path) -> Path:
     run = start_run(conf, data, pointnet, out)
     train, val, text, rng = run.train, run.val, run.text, run.rng
     model = FineModel(conf.model, len(run.vocabulary), train.features.shape[-1]).to(conf.device)
-    standardize_sentences(model.text, text, train)
+    standardize_sentences(model.text, run)
     trained = distributed.wrap(model)
     optimizer = torch.optim.Adam(model.parameters(), lr=conf.lr)
     rotations = train.features.shape[0]
@@ -151,10 +130,10 @@ def main(conf: FineConfig, data: Path, pointnet: Path, out: Path) -> Path:
     def step(d: np.ndarray) -> torch.Tensor:
         rows, matches, pose = fine_samples(train, d, conf.model.max_instances, rng)
         rotation = rng.integers(rotations, size=len(d)) if conf.augment else None
-        hints, _ = description_hints(train, d)
+        hints = description_hints(train, d)
         loss = batch_loss(
+            model,
             trained,
-            conf,
             to_device(text(hints), conf.device),
             to_device(object_batch(train, rows, rotation), conf.device),
             matches.to(conf.device),

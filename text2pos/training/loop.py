@@ -1,6 +1,6 @@
-"""The epoch loop shared by coarse and fine training: shuffled batches sharded over the
-ranks, one optimizer step per batch, a validation after each epoch, the best epoch's weights
-kept, and the checkpoint written by rank 0."""
+"""The epoch loop shared by PointNet++ pretraining and coarse and fine training: shuffled
+batches sharded over the ranks, one optimizer step per batch, a validation after each
+epoch, the best epoch's weights kept, and the checkpoint written by rank 0."""
 
 from __future__ import annotations
 
@@ -15,9 +15,12 @@ import torch
 from tqdm import tqdm
 
 from text2pos import config as config_module
+from text2pos.inputs.database import CellDatabase, load_split
+from text2pos.inputs.text import TextInputs
+from text2pos.models.checkpoint import save_checkpoint
+from text2pos.models.text import build_vocabulary
 from text2pos.training import distributed
-from text2pos.training.checkpoint import save_checkpoint
-from text2pos.training.data import SplitData, TextInputs, training_inputs
+from text2pos.training.augment import with_flipped
 
 
 class Run(NamedTuple):
@@ -26,26 +29,46 @@ class Run(NamedTuple):
     rank: int  # this process's rank among ``world`` (DDP; 0 of 1 without it)
     world: int
     rng: np.random.Generator  # per rank
-    train: SplitData
-    val: SplitData
+    train: CellDatabase
+    val: CellDatabase
     vocabulary: list[str]
     text: TextInputs
 
 
+def seed_everything(seed: int, rank: int = 0) -> np.random.Generator:
+    """Seed torch and return this rank's numpy generator."""
+    torch.manual_seed(seed)
+    return np.random.default_rng([seed, rank])
+
+
 def start_run(conf: Any, data: Path, pointnet: Path, out: Path) -> Run:
-    """Set up distributed training, the run folder and the seeds, and load the inputs."""
+    """Set up distributed training, the run folder and the seeds, and load the train and
+    validation splits, the vocabulary of the training hints and the text inputs (sentence
+    embeddings of the hints and their flipped variants computed by rank 0 first, then read
+    by the others)."""
     rank, world = distributed.setup(conf.device)
-    Path(out).mkdir(parents=True, exist_ok=True)
-    torch.manual_seed(conf.seed)
-    rng = np.random.default_rng([conf.seed, rank])
-    train, val, vocabulary, text = training_inputs(
-        Path(data), pointnet, conf.model.text_encoder, Path(out), conf.device, rank
-    )
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rng = seed_everything(conf.seed, rank)
+    train = load_split(Path(data), "train", pointnet, conf.device)
+    val = load_split(Path(data), "val", pointnet, conf.device)
+    vocabulary = build_vocabulary(sorted(set(train.desc_hints.ravel().tolist())))
+    text = TextInputs(conf.model.text_encoder, vocabulary, out / "sentence_embeddings.npz")
+    sentences = with_flipped(train.desc_hints.ravel().tolist() + val.desc_hints.ravel().tolist())
+    if rank == 0:
+        text.prepare(sentences)
+    distributed.barrier()
+    if rank != 0:
+        text.prepare(sentences)
     return Run(rank, world, rng, train, val, vocabulary, text)
 
 
-def to_device(batch: dict[str, torch.Tensor], device: str) -> dict[str, torch.Tensor]:
-    return {k: v.to(device) for k, v in batch.items()}
+def standardize_sentences(encoder: torch.nn.Module, run: Run) -> None:
+    """Give a sentence-embedding text encoder the statistics of the training hints."""
+    if run.text.kind == "sentence":
+        sentences = sorted(set(run.train.desc_hints.ravel().tolist()))
+        embeddings = np.stack([run.text.embeddings[s] for s in sentences])
+        encoder.set_statistics(torch.from_numpy(embeddings))
 
 
 def fit(
@@ -108,7 +131,7 @@ def fit(
     return path
 
 
-def run_extra(vocabulary: list[str], train: Any, pointnet: Path, out: Path) -> dict:
+def run_extra(vocabulary: list[str], train: CellDatabase, pointnet: Path, out: Path) -> dict:
     """What a coarse or fine checkpoint needs besides its weights: the vocabulary, the
     feature size and the PointNet++ checkpoint (relative to the run folder when it can be)."""
     pointnet = Path(os.path.abspath(pointnet))

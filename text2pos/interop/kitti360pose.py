@@ -27,7 +27,15 @@ from text2pos.dataset.descriptions import DIRECTIONS, STRATEGIES, Queries
 from text2pos.dataset.objects import Objects
 from text2pos.dataset.stats import scene_stats, summarize
 from text2pos.errors import InputError
-from text2pos.labels import CLASS_INDEX, COLOR_NAMES, KITTI360POSE_COLOR_NAMES, color_name
+from text2pos.io import write_bytes, write_json
+from text2pos.kitti360.splits import KITTI360POSE_SPLITS
+from text2pos.labels import (
+    CLASS_INDEX,
+    CLASS_NAMES,
+    COLOR_NAMES,
+    KITTI360POSE_COLOR_NAMES,
+    color_name,
+)
 
 PICKLE_MODULE = "datapreparation.kitti360pose.imports"
 
@@ -62,7 +70,9 @@ for _cls in CLASSES.values():
     _cls.__module__ = PICKLE_MODULE
 
 # What a KITTI360Pose pickle may reference besides the classes above: numpy's array,
-# dtype and scalar reconstruction and the generic object reconstructor.
+# dtype and scalar reconstruction, the generic object reconstructor, and ``_codecs.encode``,
+# through which pickle protocol 2 (Python 2's) carries bytes (PyTorch's ``weights_only``
+# loader allows it for the same reason; it turns text into bytes and runs nothing).
 ALLOWED_GLOBALS = {(PICKLE_MODULE, name) for name in CLASSES} | {
     ("numpy.core.multiarray", "_reconstruct"),
     ("numpy._core.multiarray", "_reconstruct"),
@@ -72,6 +82,7 @@ ALLOWED_GLOBALS = {(PICKLE_MODULE, name) for name in CLASSES} | {
     ("numpy", "dtype"),
     ("copyreg", "_reconstructor"),
     ("builtins", "object"),
+    ("_codecs", "encode"),
 }
 
 
@@ -121,9 +132,7 @@ def _dump(value, path: Path) -> None:
     buffer = io.BytesIO()
     with _pickle_module():
         pickle.dump(value, buffer, protocol=4)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(buffer.getvalue())
-    tmp.replace(path)
+    write_bytes(path, buffer.getvalue())
 
 
 def export(data: Path, out: Path) -> Path:
@@ -198,7 +207,7 @@ def export(data: Path, out: Path) -> Path:
         _dump(cells, out / "cells" / f"{scene_name}.pkl")
         _dump(poses, out / "poses" / f"{scene_name}.pkl")
     # Not part of the published format, but lets an import restore the split.
-    schema.write_json(out / "splits.json", splits)
+    write_json(out / "splits.json", splits)
     return out
 
 
@@ -207,8 +216,6 @@ def _instance_id(scene, source) -> int:
 
 
 def _class_name(index) -> str:
-    from text2pos.labels import CLASS_NAMES
-
     return CLASS_NAMES[int(index)]
 
 
@@ -305,22 +312,8 @@ def _scene_from_pickles(cells_in: list, poses_in: list, path: Path):
             )
         for name, values in hint.items():
             rows[name].append(values)
-    ints = {"pose_location", "pose_cell", "desc_pose", "hint_source", "hint_cell_object"}
-    small = {"desc_strategy", "hint_color", "hint_direction"}
-    out = {}
-    for name, values in rows.items():
-        if name in ints:
-            dtype = np.int32
-        elif name in small:
-            dtype = np.int8
-        elif name in ("hint_cluster", "hint_class"):
-            dtype = np.int16
-        elif name == "pose_xy":
-            dtype = np.float64
-        else:
-            dtype = np.float32
-        out[name] = np.asarray(values, dtype=dtype)
-    return objects, cells, cell_ids, Queries(**out)
+    num_hints = len(rows["hint_class"][0]) if rows["hint_class"] else 0
+    return objects, cells, cell_ids, Queries.from_rows(rows, num_hints)
 
 
 def import_(src: Path, data: Path) -> Path:
@@ -329,8 +322,6 @@ def import_(src: Path, data: Path) -> Path:
     Scenes go to the split of ``src/splits.json`` (written by ``export``) if there is one,
     else to the split KITTI360Pose gives them, else to ``test``.
     """
-    from text2pos.dataset.prepare import KITTI360POSE_SPLITS
-
     src, data = Path(src), Path(data)
     cell_files = sorted((src / "cells").glob("*.pkl"))
     if not cell_files:
@@ -355,12 +346,12 @@ def import_(src: Path, data: Path) -> Path:
             data, scene_name, objects, np.zeros(2), 0.0, cells, cell_ids, z_range, queries
         )
         stats = scene_stats(objects, cells, queries, objects.xyz[:, :2], None)
-        schema.write_json(schema.scene_dir(data, scene_name) / "scene.json", stats)
+        write_json(schema.scene_dir(data, scene_name) / "scene.json", stats)
         per_scene[scene_name] = stats
         split = next((k for k, v in known.items() if scene_name in v), "test")
         splits[split].append(scene_name)
-    schema.write_json(data / "splits.json", splits)
-    schema.write_json(
+    write_json(data / "splits.json", splits)
+    write_json(
         data / "config.json",
         {
             "schema_version": schema.SCHEMA_VERSION,
@@ -368,5 +359,5 @@ def import_(src: Path, data: Path) -> Path:
             "imported": "kitti360pose",
         },
     )
-    schema.write_json(data / "stats.json", summarize(per_scene, splits))
+    write_json(data / "stats.json", summarize(per_scene, splits))
     return data

@@ -1,0 +1,93 @@
+import pytest
+import torch
+
+from text2pos import config
+from text2pos.cli import build_parser
+from text2pos.config import ConfigError
+from text2pos.models.checkpoint import FORMAT_VERSION, load_checkpoint, load_model
+
+
+def test_replace_merges_nested_configs():
+    best = config.COARSE_PRESETS["best"]
+    conf = config.replace(best, model={"dim": 64})
+    assert conf.model.dim == 64
+    # the preset's other model fields stay, not the class defaults
+    assert conf.model.loss == "infonce" and conf.model.temperature_floor == 0.05
+    assert conf.model.initial_temperature == best.model.initial_temperature
+
+
+def test_parse_overrides_dotted_keys_and_values():
+    overrides = config.parse_overrides(
+        ["model.dim=64", "model.text_encoder=sentence", "epochs=3", 'model={"layers": 3}']
+    )
+    assert overrides == {"model": {"dim": 64, "text_encoder": "sentence", "layers": 3}, "epochs": 3}
+    conf = config.replace(config.COARSE_PRESETS["best"], **overrides)
+    assert (conf.model.dim, conf.model.layers, conf.epochs) == (64, 3, 3)
+    assert conf.model.text_encoder == "sentence" and conf.model.loss == "infonce"
+
+
+@pytest.mark.parametrize(
+    "items, message",
+    [
+        (["dim"], "expected KEY=VALUE"),
+        (["=3"], "expected KEY=VALUE"),
+        (["model=3", "model.dim=4"], "set to a value and to fields"),
+    ],
+)
+def test_parse_overrides_errors(items, message):
+    with pytest.raises(ConfigError, match=message):
+        config.parse_overrides(items)
+
+
+def test_unknown_nested_key_is_rejected():
+    with pytest.raises(ConfigError, match="unknown key"):
+        config.replace(config.COARSE_PRESETS["best"], **config.parse_overrides(["model.dimm=3"]))
+
+
+def test_cli_set_keeps_the_preset(monkeypatch, tmp_path):
+    """``train coarse --preset best --set model.dim=64`` trains best's model at width 64."""
+    from text2pos import cli
+    from text2pos.training import coarse
+
+    seen = {}
+    monkeypatch.setattr(coarse, "main", lambda conf, *a: seen.setdefault("conf", conf))
+    args = build_parser().parse_args(
+        ["train", "coarse", "--data", "D", "--out", str(tmp_path), "--pointnet", "P"]
+        + ["--preset", "best", "--set", "model.dim=64", "--epochs", "2"]
+    )
+    cli._train(args)
+    conf = seen["conf"]
+    assert conf.model.dim == 64 and conf.epochs == 2
+    assert conf.model.loss == "infonce" and conf.model.initial_temperature == 0.2
+
+
+def test_version_1_checkpoints_load(tmp_path):
+    """A checkpoint of format version 1 (loss and temperatures in the training config)
+    loads into the current model config."""
+    from text2pos.models.coarse import CoarseModel
+
+    best = config.COARSE_PRESETS["best"]
+    model = CoarseModel(best.model, 10, 8)
+    v1_config = config.to_dict(best)
+    model_fields = v1_config["model"]
+    for old, new in [
+        ("loss", "loss"),
+        ("margin", "margin"),
+        ("initial_temperature", "initial_temperature"),
+        ("temperature", "temperature_floor"),
+    ]:
+        v1_config[old] = model_fields.pop(new)
+    payload = {
+        "format_version": 1,
+        "kind": "coarse",
+        "state_dict": model.state_dict(),
+        "config": v1_config,
+        "extra": {"vocabulary": ["w"] * 10, "feature_dim": 8},
+        "metrics": {},
+    }
+    torch.save(payload, tmp_path / "coarse.pt")
+    upgraded = load_checkpoint(tmp_path / "coarse.pt", "coarse")
+    assert upgraded["format_version"] == FORMAT_VERSION
+    loaded, conf, _ = load_model(tmp_path / "coarse.pt", "coarse")
+    assert conf == best
+    assert loaded.temperature().item() == pytest.approx(model.temperature().item())

@@ -1,0 +1,87 @@
+"""The cache that makes coarse and fine training cost seconds per epoch: cell objects with
+their frozen PointNet++ features, one set per rotation about z (the instance-rotation
+augmentation), cached per scene next to the PointNet++ checkpoint. The cache records what
+it was made from and is rebuilt when that changes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from text2pos.dataset import schema
+from text2pos.dataset.schema import Scene
+from text2pos.inputs.objects import scene_objects
+from text2pos.io import save_npz
+from text2pos.models.checkpoint import load_model
+from text2pos.models.ops import rotate_z
+
+
+def file_digest(path: Path) -> str:
+    digest = hashlib.blake2b(digest_size=16)
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 22), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+# Part of what a cache records it was made from: a cache of another layout is rebuilt.
+_CACHE_LAYOUT = "distinct-objects-1"
+
+
+@torch.no_grad()
+def scene_features(
+    data: Path, scene: str, pointnet: Path, device: str = "cpu", rotations: int | None = None
+) -> dict[str, np.ndarray]:
+    """Cell objects of ``scene`` (the per-row fields of ``objects.scene_objects``) and
+    ``features`` (R, M, D) float16: the backbone's features of each object under R
+    rotations about z (rotation 0 is the object as it is). R is the checkpoint's
+    ``rotations`` for training; inference asks for ``rotations=1``, and a cache with
+    more rotations serves it. The backbone runs once per distinct object (and rotation),
+    and the cache stores the features of the distinct objects."""
+    pointnet = Path(pointnet)
+    folder = pointnet.parent / "features"
+    folder.mkdir(exist_ok=True)
+    path = folder / f"{scene}.npz"
+    source = ":".join(
+        [
+            _CACHE_LAYOUT,
+            file_digest(pointnet),
+            file_digest(schema.scene_dir(data, scene) / "cells.npz"),
+        ]
+    )
+    model, conf, _ = load_model(pointnet, "pointnet", device)
+    rotations = conf.rotations if rotations is None else rotations
+    cached = None
+    if path.is_file():
+        with np.load(path, allow_pickle=False) as f:
+            if str(f["source"]) == source and f["distinct_features"].shape[0] >= rotations:
+                cached = {k: f[k] for k in f.files if k != "source"}
+    if cached is None:
+        cached = scene_objects(Scene(data, scene), conf.model.num_points, seed=0)
+        points = torch.from_numpy(cached.pop("points"))
+        features = []
+        for r in range(rotations):
+            angle = torch.full((1,), 2 * np.pi * r / conf.rotations)
+            rows = []
+            for i in tqdm(
+                range(0, len(points), 512),
+                desc=f"{scene} features {r + 1}/{rotations}",
+                unit="batch",
+                leave=False,
+            ):
+                batch = points[i : i + 512]
+                batch = rotate_z(batch, angle.expand(len(batch))).to(device)
+                rows.append(model.backbone(batch).cpu().numpy().astype(np.float16))
+            features.append(
+                np.concatenate(rows) if rows else np.zeros((0, conf.model.feature_dim), np.float16)
+            )
+        cached["distinct_features"] = np.stack(features)
+        save_npz(path, compressed=False, source=np.asarray(source), **cached)
+    distinct = cached.pop("distinct")
+    cached["features"] = cached.pop("distinct_features")[:rotations, distinct]
+    return cached

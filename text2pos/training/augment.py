@@ -1,0 +1,67 @@
+"""The paper's training augmentations: hint shuffling, horizontal and vertical cell flips
+that swap east/west or north/south in the hints too, and instance rotation (a random one of
+the cached rotations of the PointNet++ features)."""
+
+from __future__ import annotations
+
+import re
+from typing import NamedTuple
+
+import numpy as np
+import torch
+
+_SWAPS = {"x": {"east": "west", "west": "east"}, "y": {"north": "south", "south": "north"}}
+
+
+def flip_words(sentence: str, axis: str) -> str:
+    """The hint after mirroring the cell along ``axis`` ("x": east<->west, "y": north<->south)."""
+    swap = _SWAPS[axis]
+    return re.sub(r"\b(" + "|".join(swap) + r")\b", lambda m: swap[m.group(1)], sentence)
+
+
+def with_flipped(sentences: list[str]) -> list[str]:
+    """The distinct sentences with all their flipped variants, sorted."""
+    distinct = set(sentences)
+    for axis in ("x", "y"):
+        distinct |= {flip_words(s, axis) for s in list(distinct)}
+    return sorted(distinct)
+
+
+class Augmentation(NamedTuple):
+    """One random draw for a batch of B samples."""
+
+    flip_x: np.ndarray  # (B,) bool: mirror the cell in x (east <-> west)
+    flip_y: np.ndarray  # (B,) bool: mirror the cell in y (north <-> south)
+    rotation: np.ndarray  # (B,) which cached feature rotation each cell's instances take
+    hint_order: np.ndarray  # (B, H) the order of the hints
+
+
+def draw(rng: np.random.Generator, b: int, h: int, rotations: int) -> Augmentation:
+    return Augmentation(
+        flip_x=rng.random(b) < 0.5,
+        flip_y=rng.random(b) < 0.5,
+        rotation=rng.integers(rotations, size=b),
+        hint_order=np.stack([rng.permutation(h) for _ in range(b)]).reshape(b, h),
+    )
+
+
+def augment_hints(hints: list[list[str]], aug: Augmentation) -> list[list[str]]:
+    """The hints reordered and their directions flipped like their cells."""
+    out = []
+    for row, order, fx, fy in zip(hints, aug.hint_order, aug.flip_x, aug.flip_y):
+        row = [row[j] for j in order]
+        if fx:
+            row = [flip_words(s, "x") for s in row]
+        if fy:
+            row = [flip_words(s, "y") for s in row]
+        out.append(row)
+    return out
+
+
+def flip_centers(batch: dict[str, torch.Tensor], aug: Augmentation) -> dict[str, torch.Tensor]:
+    """The cell batch with its instance centres mirrored like the hints (cell frame)."""
+    center = batch["center"].clone()
+    fx, fy = torch.from_numpy(aug.flip_x), torch.from_numpy(aug.flip_y)
+    center[fx, :, 0] = 1.0 - center[fx, :, 0]
+    center[fy, :, 1] = 1.0 - center[fy, :, 1]
+    return {**batch, "center": center}
