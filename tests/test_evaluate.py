@@ -95,7 +95,10 @@ def test_evaluate_writes_predictions_summaries_report_and_figures(evaluation):
         n = summaries["num_queries"]
         assert p["top_cells"].shape == (n, 10) and p["fine_xy"].shape == (n, 10, 2)
         # the summary is the recall of the exported errors
-        assert recall_at(p["fine_error_m"])["1"] == summaries["recall"]["fine"]["1"]
+        assert (
+            recall_at(p["fine_error_m"], (1, 5, 10), (5.0, 10.0, 15.0))["1"]
+            == summaries["recall"]["fine"]["1"]
+        )
     assert "| coarse |" in (evaluation / "report.md").read_text()
     for figure in ("top3.png", "recall_vs_threshold.png"):
         assert (evaluation / figure).stat().st_size > 10_000

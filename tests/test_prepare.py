@@ -1,4 +1,5 @@
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -155,3 +156,48 @@ def test_bad_window_fails_cleanly(tiny_city, tmp_path):
     # the finished scenes are complete and are kept for the next run
     for done in json.loads((city / "splits.json").read_text())["train"]:
         assert (schema.scene_dir(out, done) / "scene.json").is_file()
+
+
+def test_killed_prepare_resumes_to_the_same_files(tiny_city, tiny_data, tmp_path):
+    """``prepare`` killed with SIGKILL in the middle of a scene: the next run finishes it,
+    and the dataset is byte-identical to an uninterrupted run's."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from tests.conftest import TINY_PREPARE
+
+    out = tmp_path / "data"
+    scenes = [s for split in ("train", "val", "test") for s in schema.read_splits(tiny_data)[split]]
+    code = (
+        "import sys; from pathlib import Path; from tests.conftest import TINY_PREPARE; "
+        "from text2pos.dataset import prepare; "
+        "prepare.main(TINY_PREPARE, Path(sys.argv[1]), Path(sys.argv[2]))"
+    )
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    process = subprocess.Popen(
+        [sys.executable, "-c", code, str(tiny_city), str(out)],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    first_done = schema.scene_dir(out, scenes[0]) / "scene.json"
+    second = schema.scene_dir(out, scenes[1])
+    deadline = time.monotonic() + 300
+    # Kill once the first scene is done and the second one is being written, if that is
+    # caught, else while the second one is being computed.
+    while not first_done.exists() and time.monotonic() < deadline:
+        time.sleep(0.002)
+    wait_until = time.monotonic() + 5
+    while not (second / "objects.npz").exists() and time.monotonic() < wait_until:
+        time.sleep(0.001)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    assert first_done.exists() and not (second / "scene.json").exists()
+    assert not (out / "stats.json").exists()
+    prepare.main(TINY_PREPARE, tiny_city, out)
+    for name in ("config.json", "splits.json", "stats.json"):
+        assert (out / name).read_bytes() == (tiny_data / name).read_bytes(), name
+    assert digest(out / "scenes") == digest(tiny_data / "scenes")

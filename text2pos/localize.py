@@ -127,7 +127,7 @@ def _pointnet_of(checkpoint: Path, extra: dict) -> Path:
 class HintStates:
     """The LSTM text encoder's inputs with the word LSTM already applied: each distinct
     hint's state is computed once and kept (up to ``capacity`` hints, least recently used
-    dropped). Descriptions reuse a few hundred template hints (406 in the full city), and
+    dropped). Descriptions reuse a few hundred template hints, and
     the word LSTM is over a third of the text encoder's time on a single query."""
 
     def __init__(
@@ -173,8 +173,7 @@ class Localizer:
     ) -> None:
         # faiss is imported after torch on purpose: torch loads its OpenMP runtime globally
         # and faiss then shares it. Imported first, faiss keeps its own runtime, whose
-        # spinning threads fight torch's for the cores (single queries ~7 ms slower on 2
-        # cores, measured with benchmarks/localize.py).
+        # spinning threads fight torch's for the cores (README, "Localization").
         import faiss
 
         self.database, self.device = database, device

@@ -5,10 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 
-TOP_K: tuple[int, ...] = (1, 5, 10)
-THRESHOLDS_M: tuple[float, ...] = (5.0, 10.0, 15.0)
-FINE_THRESHOLDS_M: tuple[float, ...] = (2.0, 5.0, 10.0)
-
 
 def errors_m(estimates_xy: np.ndarray, truth_xy: np.ndarray, same_scene: np.ndarray) -> np.ndarray:
     """xy distances (Q, K) of estimates (Q, K, 2) to the truth (Q, 2); ``inf`` where the
@@ -18,9 +14,7 @@ def errors_m(estimates_xy: np.ndarray, truth_xy: np.ndarray, same_scene: np.ndar
 
 
 def recall_at(
-    errors: np.ndarray,
-    top_k: tuple[int, ...] = TOP_K,
-    thresholds_m: tuple[float, ...] = THRESHOLDS_M,
+    errors: np.ndarray, top_k: tuple[int, ...], thresholds_m: tuple[float, ...]
 ) -> dict[str, dict[str, float]]:
     """``{k: {eps: recall}}`` (keys as strings, e.g. ``"1"`` and ``"5"``) from errors (Q, K),
     ranked best cell first."""

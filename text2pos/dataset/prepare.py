@@ -72,8 +72,8 @@ def is_done(root: Path, scene: str, out: Path) -> bool:
 def prepare_scene(root: str, scene: str, conf_dict: dict, out: str, progress: bool = True) -> dict:
     """Prepare one scene into ``out/scenes/<scene>``; returns its statistics."""
     conf = config_module.from_dict(PrepareConfig, conf_dict)
-    marker = schema.scene_dir(Path(out), scene) / "scene.json"
-    marker.unlink(missing_ok=True)  # the scene is not done until it is written again
+    # A scene not done is made again from nothing: what a killed run left of it goes.
+    shutil.rmtree(schema.scene_dir(Path(out), scene), ignore_errors=True)
     drive = read_drive(Path(root), scene)
     objects = extract_objects(drive)
     if len(objects) == 0:

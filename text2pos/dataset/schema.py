@@ -45,6 +45,55 @@ from text2pos.labels import CLASS_NAMES
 
 SCHEMA_VERSION = 1
 
+# The fields of each scene file: numpy kinds and shape (None: any length).
+_FLOAT, _INT, _STR = "f", "iu", "U"
+_FIELDS: dict[str, dict[str, tuple[str, tuple[int | None, ...]]]] = {
+    "objects.npz": {
+        "xyz": (_FLOAT, (None, 3)),
+        "rgb": ("u", (None, 3)),
+        "offsets": (_INT, (None,)),
+        "class_index": (_INT, (None,)),
+        "instance_id": (_INT, (None,)),
+        "is_stuff": ("b", (None,)),
+        "origin": (_FLOAT, (2,)),
+        "tile_m": (_FLOAT, ()),
+    },
+    "cells.npz": {
+        "cell_id": (_STR, (None,)),
+        "box": (_FLOAT, (None, 4)),
+        "z_range": (_FLOAT, (None, 2)),
+        "object_offsets": (_INT, (None,)),
+        "object_source": (_INT, (None,)),
+        "object_cluster": (_INT, (None,)),
+        "block_cell": (_INT, (None,)),
+        "block_object": (_INT, (None,)),
+        "block_offsets": (_INT, (None,)),
+        "labels": ("u", (None,)),
+    },
+    "queries.npz": {
+        "pose_xy": (_FLOAT, (None, 2)),
+        "pose_location": (_INT, (None,)),
+        "pose_cell": (_INT, (None,)),
+        "desc_pose": (_INT, (None,)),
+        "desc_strategy": (_INT, (None,)),
+        "hint_text": (_STR, (None, None)),
+        **{
+            f"hint_{name}": (_INT, (None, None))
+            for name in ("source", "cluster", "class", "color", "direction", "cell_object")
+        },
+        **{f"hint_{name}": (_FLOAT, (None, None, 3)) for name in ("rgb", "center", "closest")},
+        **{
+            f"hint_{name}": (_FLOAT, (None, None, 2))
+            for name in (
+                "offset_center",
+                "offset_closest",
+                "best_offset_center",
+                "best_offset_closest",
+            )
+        },
+    },
+}
+
 
 def scene_dir(data: Path, scene: str) -> Path:
     return Path(data) / "scenes" / scene
@@ -56,14 +105,90 @@ def save_npz(path: Path, **arrays: np.ndarray) -> None:
 
 
 def load_npz(path: Path) -> dict[str, np.ndarray]:
-    if not Path(path).is_file():
+    """The arrays of a dataset npz; an unreadable file, another schema version or (for the
+    scene files) a missing field or one of the wrong type or shape is an ``InputError``."""
+    path = Path(path)
+    if not path.is_file():
         raise InputError(f"{path}: missing dataset file")
-    with np.load(path, allow_pickle=False) as f:
-        arrays = {k: f[k] for k in f.files}
-    version = int(arrays.pop("schema_version", -1))
-    if version != SCHEMA_VERSION:
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            arrays = {k: f[k] for k in f.files}
+    except Exception as error:  # zip, zlib and numpy raise many types for a damaged file
+        raise InputError(f"{path}: not a readable npz file ({type(error).__name__})") from None
+    version = arrays.pop("schema_version", None)
+    if version is None or version.shape != () or int(version) != SCHEMA_VERSION:
         raise InputError(f"{path}: dataset schema version {version}, expected {SCHEMA_VERSION}")
+    for key, (kinds, shape) in _FIELDS.get(path.name, {}).items():
+        value = arrays.get(key)
+        if value is None:
+            raise InputError(f"{path}: lacks the field {key}")
+        if (
+            value.dtype.kind not in kinds
+            or value.ndim != len(shape)
+            or any(want is not None and have != want for have, want in zip(value.shape, shape))
+        ):
+            expected = "(" + ", ".join("N" if n is None else str(n) for n in shape) + ")"
+            raise InputError(
+                f"{path}: field {key} is {value.dtype} {value.shape}, expected kind "
+                f"{kinds!r} of shape {expected}"
+            )
     return arrays
+
+
+def _check_offsets(path: Path, name: str, offsets: np.ndarray, total: int) -> None:
+    if len(offsets) == 0 or offsets[0] != 0 or offsets[-1] != total or np.any(np.diff(offsets) < 0):
+        raise InputError(f"{path}: {name} are not offsets into {total} rows")
+
+
+def _check_index(path: Path, name: str, index: np.ndarray, size: int, low: int = 0) -> None:
+    if len(index) and (index.min() < low or index.max() >= size):
+        raise InputError(f"{path}: {name} refers outside 0..{size - 1}")
+
+
+def _check_scene(d: Path, objects: dict, cells: dict, queries: dict) -> None:
+    """What ties a scene's files together, so that a damaged scene fails here, not later."""
+    num_objects = len(objects["offsets"]) - 1
+    _check_offsets(d / "objects.npz", "offsets", objects["offsets"], len(objects["xyz"]))
+    for key in ("class_index", "instance_id", "is_stuff"):
+        if len(objects[key]) != num_objects:
+            raise InputError(f"{d / 'objects.npz'}: {key} has not one entry per object")
+    _check_index(d / "objects.npz", "class_index", objects["class_index"], len(CLASS_NAMES), 1)
+    if not np.isfinite(objects["xyz"]).all() or not np.isfinite(cells["box"]).all():
+        raise InputError(f"{d}: non-finite coordinates")
+    num_cells = len(cells["cell_id"])
+    offsets = cells["object_offsets"]
+    _check_offsets(d / "cells.npz", "object_offsets", offsets, len(cells["object_source"]))
+    if len(cells["box"]) != num_cells or len(cells["z_range"]) != num_cells:
+        raise InputError(f"{d / 'cells.npz'}: box and z_range need one row per cell")
+    if len(offsets) != num_cells + 1 or len(cells["object_cluster"]) != offsets[-1]:
+        raise InputError(f"{d / 'cells.npz'}: object_offsets do not fit the cells")
+    _check_index(d / "cells.npz", "object_source", cells["object_source"], num_objects)
+    _check_offsets(d / "cells.npz", "block_offsets", cells["block_offsets"], len(cells["labels"]))
+    if (
+        not len(cells["block_cell"])
+        == len(cells["block_object"])
+        == len(cells["block_offsets"]) - 1
+    ):
+        raise InputError(f"{d / 'cells.npz'}: block_cell, block_object and block_offsets differ")
+    _check_index(d / "cells.npz", "block_cell", cells["block_cell"], num_cells)
+    _check_index(d / "cells.npz", "block_object", cells["block_object"], num_objects)
+    q = queries
+    num_poses, num_desc = len(q["pose_xy"]), len(q["desc_pose"])
+    if not np.isfinite(q["pose_xy"]).all():
+        raise InputError(f"{d / 'queries.npz'}: non-finite positions")
+    for key, value in q.items():
+        expected = num_poses if key.startswith("pose_") else num_desc
+        if len(value) != expected or (
+            key.startswith("hint_") and value.shape[1:2] != q["hint_text"].shape[1:2]
+        ):
+            raise InputError(f"{d / 'queries.npz'}: {key} does not fit the descriptions")
+    _check_index(d / "queries.npz", "desc_pose", q["desc_pose"], num_poses)
+    _check_index(d / "queries.npz", "pose_cell", q["pose_cell"], num_cells)
+    if num_desc:
+        cell = q["pose_cell"][q["desc_pose"]]
+        count = (offsets[cell + 1] - offsets[cell])[:, None]
+        if np.any(q["hint_cell_object"] >= count) or np.any(q["hint_cell_object"] < -1):
+            raise InputError(f"{d / 'queries.npz'}: hint_cell_object refers outside its cell")
 
 
 def save_objects(folder: Path, objects: Objects, origin, tile_m: float) -> None:
@@ -98,7 +223,7 @@ def save_cells(folder: Path, cells: Cells, cell_ids, z_range) -> None:
 
 
 def save_queries(folder: Path, queries: Queries) -> None:
-    texts = np.asarray(queries.texts(), dtype=str).reshape(len(queries.desc_pose), -1)
+    texts = np.asarray(queries.texts(), dtype=str).reshape(queries.hint_class.shape)
     save_npz(folder / "queries.npz", hint_text=texts, **vars(queries))
 
 
@@ -136,6 +261,7 @@ class Scene:
         self.objects = load_npz(d / "objects.npz")
         self.cells = load_npz(d / "cells.npz")
         self.queries = load_npz(d / "queries.npz")
+        _check_scene(d, self.objects, self.cells, self.queries)
         self._keys: dict[int, np.ndarray] = {}
         self._cells = Cells(
             boxes=self.cells["box"],

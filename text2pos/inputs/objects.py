@@ -20,11 +20,16 @@ def normalize_object(xyz_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return (xyz_m - center) / radius, log_size
 
 
-def scene_objects(scene: Scene, num_points: int, seed: int) -> dict[str, np.ndarray]:
-    """Every object of every cell of ``scene``, in cell order, with the point samples of
-    each distinct object once: neighbouring cells overlap, so most objects (every instance
-    a cell holds whole, and many stuff clusters) recur in several cells with the very same
-    points, and their samples, and so their PointNet++ features, are shared.
+def scene_objects(
+    scene: Scene, num_points: int, seed: int, share: bool = True
+) -> dict[str, np.ndarray]:
+    """Every object of every cell of ``scene``, in cell order, and point samples of them.
+
+    Neighbouring cells overlap, so most objects (every instance a cell holds whole, and
+    many stuff clusters) recur in several cells with the very same points. With ``share``
+    each distinct object is sampled once, and its sample (and so its PointNet++ features)
+    serves all its rows; without, every row has a sample of its own (pretraining takes
+    the copies as differently sampled examples, as the paper does).
 
     Returns ``cell_offsets`` (C+1,): cell c's objects are rows ``cell_offsets[c]:[c+1]``;
     per row (M): ``distinct`` (M,) its distinct object, ``log_size`` (M, 3) log extent in
@@ -47,6 +52,8 @@ def scene_objects(scene: Scene, num_points: int, seed: int) -> dict[str, np.ndar
         for j, o in enumerate(cells["object_source"][a:b]):
             idx = int(objects["offsets"][o]) + scene.cell_object_points(c, j)
             key = (int(o), hashlib.blake2b(idx.tobytes(), digest_size=16).digest())
+            if not share:
+                key = (c, j)
             xyz = objects["xyz"][idx].astype(np.float64)
             rgb = objects["rgb"][idx].astype(np.float32) / 255.0
             if key not in seen:

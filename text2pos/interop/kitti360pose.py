@@ -239,7 +239,10 @@ def _scene_from_pickles(cells_in: list, poses_in: list, path: Path):
             world[:, 1] = np.minimum(world[:, 1], np.nextafter(np.float32(box[3]), -np.inf))
             object_of[(cell.id, int(obj.id))] = len(counts)
             xyz.append(world)
-            rgb.append(np.rint(np.asarray(obj.rgb, np.float64) * 255).astype(np.uint8))
+            colour = np.asarray(obj.rgb, np.float64)
+            if colour.shape != world.shape or not np.isfinite(colour).all():
+                raise InputError(f"{path}: cell {cell.id}: object colours do not fit its points")
+            rgb.append(np.rint(colour.clip(0, 1) * 255).astype(np.uint8))
             counts.append(len(world))
             classes.append(CLASS_INDEX[obj.label])
             instances.append(int(obj.instance_id))
@@ -338,10 +341,16 @@ def import_(src: Path, data: Path) -> Path:
         cells_in, poses_in = restricted_load(cell_file), restricted_load(pose_file)
         if not isinstance(cells_in, list) or not isinstance(poses_in, list):
             raise InputError(f"{cell_file}: expected lists of Cell and Pose")
-        objects, cells, cell_ids, queries = _scene_from_pickles(cells_in, poses_in, cell_file)
-        z_range = np.array([[c.bbox_w[2], c.bbox_w[5]] for c in cells_in], np.float64).reshape(
-            -1, 2
-        )
+        try:
+            objects, cells, cell_ids, queries = _scene_from_pickles(cells_in, poses_in, cell_file)
+            z_range = np.array([[c.bbox_w[2], c.bbox_w[5]] for c in cells_in], np.float64)
+            arrays = [objects.xyz, objects.rgb, cells.boxes, z_range, queries.pose_xy]
+        except (AttributeError, TypeError, ValueError, KeyError, IndexError) as error:
+            reason = str(error).splitlines()[0] if str(error) else type(error).__name__
+            raise InputError(f"{cell_file}: not a KITTI360Pose scene ({reason})") from None
+        if not all(np.isfinite(np.asarray(a, np.float64)).all() for a in arrays):
+            raise InputError(f"{cell_file}: non-finite coordinates or colours")
+        z_range = z_range.reshape(-1, 2)
         schema.save_scene(
             data, scene_name, objects, np.zeros(2), 0.0, cells, cell_ids, z_range, queries
         )

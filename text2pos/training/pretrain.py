@@ -1,8 +1,8 @@
 """``text2pos train pointnet``: pretrain PointNet++ on classifying the dataset's objects.
 
-As in the paper, the training set is the objects of the database cells of the training
-scenes (each distinct object once: an instance that several cells hold whole is one
-object), and accuracy is measured on the validation scenes' objects. Epochs draw
+As in the paper, the training set is every object of every database cell of the training
+scenes (an instance appears once per cell it is in, each copy sampled on its own), and
+accuracy is measured on the distinct objects of the validation scenes' cells. Epochs draw
 ``max_objects`` class-balanced objects and rotate them randomly about z. The best epoch on
 validation accuracy is kept.
 """
@@ -25,15 +25,17 @@ from text2pos.models.pointnet2 import ObjectClassifier
 from text2pos.training.loop import fit, optimizer_step, seed_everything
 
 
-def load_split_objects(data: Path, split: str, num_points: int, seed: int) -> dict[str, np.ndarray]:
-    """The sampled points (U, num_points, 6), log sizes (U, 3) and classes (U,) of the
-    distinct cell objects of a split."""
+def load_split_objects(
+    data: Path, split: str, num_points: int, seed: int, share: bool
+) -> dict[str, np.ndarray]:
+    """The sampled points (U, num_points, 6), log sizes (U, 3) and classes (U,) of the cell
+    objects of a split: each distinct object once (``share``), or each cell's copy."""
     scenes = read_splits(data).get(split, [])
     if not scenes:
         raise InputError(f"{data}: the {split} split has no scenes")
     parts = []
     for s in tqdm(scenes, desc=f"{split} objects", unit="scene"):
-        objects = scene_objects(Scene(data, s), num_points, seed)
+        objects = scene_objects(Scene(data, s), num_points, seed, share)
         _, first = np.unique(objects["distinct"], return_index=True)  # a row of each
         parts.append(
             {
@@ -72,8 +74,8 @@ def main(conf: PretrainConfig, data: Path, out: Path) -> Path:
     data, out = Path(data), Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rng = seed_everything(conf.seed)
-    train = load_split_objects(data, "train", conf.model.num_points, conf.seed)
-    val = load_split_objects(data, "val", conf.model.num_points, conf.seed + 1)
+    train = load_split_objects(data, "train", conf.model.num_points, conf.seed, share=False)
+    val = load_split_objects(data, "val", conf.model.num_points, conf.seed + 1, share=True)
     model = ObjectClassifier(conf.model, len(CLASS_NAMES)).to(conf.device)
     optimizer = torch.optim.Adam(model.parameters(), lr=conf.lr)
     counts = np.bincount(train["class_index"], minlength=len(CLASS_NAMES)).astype(float)
