@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import datetime
-import json
 import os
 import platform
 from pathlib import Path
 
 import numpy as np
 import torch
+
+from text2pos.io import write_json
 
 
 def machine(device: str = "cpu") -> dict:
@@ -33,8 +34,6 @@ def write_results(results: dict, path: Path) -> Path:
     """``results`` as indented JSON at ``path`` (through a temporary name); prints the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(results, indent=2) + "\n")
-    tmp.replace(path)
+    write_json(path, results, sort_keys=False)
     print(f"wrote {path}")
     return path

@@ -107,7 +107,9 @@ class SynthConfig:
     num_train: int = 1  # districts per split
     num_val: int = 1
     num_test: int = 1
-    train_length_m: float = 700.0  # driven trajectory length per district
+    # Driven trajectory length per district. The small city's training district is twice
+    # as long as its others: data is what the models lack most there (README, "Set up").
+    train_length_m: float = 1400.0
     val_length_m: float = 600.0
     test_length_m: float = 600.0
     block_min_m: float = 45.0  # street spacing of the jittered grid
@@ -315,9 +317,8 @@ class FineConfig:
 
 FINE_PRESETS: dict[str, FineConfig] = {
     "paper": FineConfig(),
-    # The matching-free regressor (model.kind="regressor", MiniLM hints, size embeddings)
-    # lost to the paper's matcher on the full city's validation split (mean error 2.97 m vs
-    # 2.37 m after 12 epochs; README), so the strongest fine stage is the paper's.
+    # The matching-free regressor lost to the paper's matcher on the full city's
+    # validation split (README, "Choosing best").
     "best": FineConfig(),
 }
 

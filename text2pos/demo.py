@@ -20,12 +20,13 @@ from text2pos.localize import Localizer
 from text2pos.synth import generate
 from text2pos.training import coarse, fine, pretrain
 
-# Reduced schedules: the point is the chain, not the figures (see the README for those).
+# Reduced schedules, chosen by measured demo time and test recall (README, "Set up"): the
+# point is a first result in minutes; the README gives the full-city figures.
 DEMO_PRETRAIN = config.replace(
-    config.PRETRAIN_PRESETS["paper"], epochs=4, max_objects=4000, rotations=2
+    config.PRETRAIN_PRESETS["paper"], epochs=3, max_objects=3000, rotations=2
 )
-DEMO_COARSE = config.replace(config.COARSE_PRESETS["best"], epochs=40)
-DEMO_FINE = config.replace(config.FINE_PRESETS["best"], epochs=24)
+DEMO_COARSE = config.replace(config.COARSE_PRESETS["best"], epochs=18)
+DEMO_FINE = config.replace(config.FINE_PRESETS["best"], epochs=10)
 
 
 def main(out: Path, workers: int = 2, device: str = "cpu") -> Path:
