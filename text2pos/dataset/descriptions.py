@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from text2pos.config import PrepareConfig
 from text2pos.dataset.cells import (
@@ -257,8 +258,6 @@ def describe_scene(
     progress=None,
 ) -> Queries:
     """Sample positions around the trajectory locations and describe each (module docstring)."""
-    from scipy.spatial import cKDTree
-
     locations = query_locations(trajectory_xy, conf.location_spacing_m)
     shifts = rng.uniform(
         -conf.position_max_shift_m,
