@@ -71,3 +71,45 @@ def test_checkpoint_errors(pointnet_run, tmp_path):
     torch.save(payload, old)
     with pytest.raises(InputError, match="format version 0"):
         load_checkpoint(old, "pointnet")
+
+
+def test_cell_objects_share_samples_of_the_same_points(tiny_data, tiny_pointnet):
+    """A distinct object (same source, same points) is sampled and encoded once; every row
+    of it gets those features, and rows of other point sets get their own."""
+    import hashlib
+
+    from text2pos.dataset import schema
+    from text2pos.inputs.features import scene_features
+    from text2pos.inputs.objects import scene_objects
+    from text2pos.models.checkpoint import load_model
+
+    name = schema.read_splits(tiny_data)["val"][0]
+    scene = schema.Scene(tiny_data, name)
+    objects = scene_objects(scene, 64, seed=0)
+    keys = []
+    for c in range(scene.num_cells):
+        a, b = scene.cells["object_offsets"][c], scene.cells["object_offsets"][c + 1]
+        for j, o in enumerate(scene.cells["object_source"][a:b]):
+            idx = scene.cell_object_points(c, j)
+            keys.append((int(o), hashlib.sha256(idx.tobytes()).hexdigest()))
+    distinct = objects["distinct"]
+    assert len(distinct) == len(keys) and len(objects["points"]) == len(set(keys))
+    assert len(set(keys)) < len(keys)  # overlapping cells do hold the same objects
+    first_key_of = {}
+    for d, key in zip(distinct, keys):
+        assert first_key_of.setdefault(int(d), key) == key  # one distinct object, one point set
+    assert len(first_key_of) == len(set(keys))  # and each point set one distinct object
+    copies = scene_objects(scene, 64, seed=0, share=False)
+    assert len(copies["points"]) == len(keys)
+    np.testing.assert_array_equal(copies["center"], objects["center"])
+
+    features = scene_features(tiny_data, name, tiny_pointnet, rotations=1)["features"]
+    model, conf, _ = load_model(tiny_pointnet, "pointnet")
+    shared = scene_objects(scene, conf.model.num_points, seed=0)  # as the cache samples
+    rows = np.flatnonzero(shared["distinct"] == np.bincount(shared["distinct"]).argmax())[:3]
+    with torch.no_grad():
+        expected = model.backbone(torch.from_numpy(shared["points"][shared["distinct"][rows]]))
+    for r, e in zip(rows, expected):
+        torch.testing.assert_close(
+            torch.from_numpy(features[0, r].astype(np.float32)), e, atol=2e-2, rtol=2e-3
+        )
