@@ -1,0 +1,408 @@
+"""Reading a description in a person's own words into hints.
+
+A hint is one mention of an object: its class, its colour (or none), where the position is
+relative to it (``north``/``south``/``east``/``west``/``on-top``, or none), a distance when
+one is given, and the span of text it came from. The reader is rules over a lexicon
+(``lexicon.py``), in four steps per sentence:
+
+1. object mentions: the longest everyday class names (plurals, hyphens and spellings
+   included), each with the colour phrase just before it ("light grey", "greenish");
+2. relation cues, most specific first: compass directions about the speaker ("to my east",
+   "north of me": the object lies there, so the position is the opposite way), compass
+   directions about an object ("west of a pole": the position lies there), directions
+   about the speaker's body ("on my left", "behind me": compass directions given a
+   heading, from "facing north" in the text or the caller), places ("on", "at", "standing
+   on": on top), and words with no direction ("next to", "near", "between");
+3. distances ("about 10 m", "five metres");
+4. each mention takes the cue of its clause (clauses part at commas and "and"); a clause
+   without one takes the next clause's ("a bin and two poles to my north"), else the
+   previous one's ("between a lamp and a bin").
+
+The template of KITTI360Pose ("The pose is west of a gray pole.") is one case of step 2.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+
+from text2pos.errors import InputError
+from text2pos.language.lexicon import (
+    ADJECTIVES,
+    COLOR_RGB,
+    MODIFIER_WORDS,
+    class_phrases,
+    color_of,
+)
+
+MAX_CHARACTERS = 2000
+MAX_SENTENCES = 32
+COMPASS = ("north", "east", "south", "west")
+OPPOSITE = {"north": "south", "south": "north", "east": "west", "west": "east"}
+EXAMPLE = "There is a grey lamp post to my left and I'm standing on the pavement, facing north."
+
+_PHRASES = class_phrases()
+_CLASS = "|".join(re.escape(p) for p in sorted(_PHRASES, key=len, reverse=True))
+_COLOR_WORD = (
+    r"(?:"
+    + "|".join(
+        re.escape(w) for w in sorted({*COLOR_RGB, "grey", "off-white"}, key=len, reverse=True)
+    )
+    + r")(?:ish)?"
+)
+_MODIFIER = "|".join(re.escape(m) for m in MODIFIER_WORDS)
+_ADJECTIVE = "|".join(sorted(ADJECTIVES, key=len, reverse=True))
+# [modifier] colour [(-| |and) colour], then up to two adjectives, then the class name;
+# lazily, so that a name that starts with such a word ("light pole", "small pole") wins.
+_MENTION = re.compile(
+    rf"(?:\b(?P<modifier>{_MODIFIER})[\s-]+)??"
+    rf"(?:\b(?P<color1>{_COLOR_WORD})(?:(?:\s*-\s*|\s+|\s+and\s+)(?P<color2>{_COLOR_WORD}))?\s+)??"
+    rf"(?:(?:{_ADJECTIVE})\s+){{0,2}}?"
+    rf"\b(?P<name>{_CLASS})\b",
+    re.IGNORECASE,
+)
+_DIR = r"((?:north|south|east|west)(?:ern)?(?:[\s-]?(?:north|south|east|west)(?:ern)?)?)"
+_SELF = r"(?:me|us|the\s+pose|my\s+position|the\s+position|here)"
+# (kind, pattern); kinds: ego (the object lies in that compass direction from the speaker),
+# compass (the position lies in that direction from the object), body (a direction of the
+# speaker's body), on-top, none.
+_CUES: list[tuple[str, re.Pattern]] = [
+    (kind, re.compile(pattern, re.IGNORECASE))
+    for kind, pattern in [
+        ("ego", rf"\b(?:to\s+|on\s+|at\s+)?(?:the\s+)?{_DIR}\s+(?:of|from)\s+{_SELF}\b"),
+        ("ego", rf"\b(?:to|on|at|towards?)\s+(?:my|our)\s+{_DIR}(?:\s+side)?\b"),
+        ("ego", rf"\b(?:my|our)\s+{_DIR}\b"),
+        ("body", r"\b(?:to|on|at)\s+(?:my|our)\s+(left|right)(?:[\s-]+hand)?(?:\s+side)?\b"),
+        ("body", rf"\b(left|right)\s+of\s+{_SELF}\b"),
+        ("body", rf"\b(?:in\s+)?(front)\s+of\s+{_SELF}\b"),
+        ("body", rf"\b(behind)\s+{_SELF}\b"),
+        ("body", r"\b(ahead)\b"),
+        ("body", r"\b(?:at|to)\s+(?:my|our)\s+(back)\b"),
+        ("on-top", r"\bon[\s-]top\s+of\b"),
+        ("compass", rf"\b(?:on\s+the\s+)?{_DIR}(?:\s+side)?\s+(?:of|from)\b"),
+        ("compass", rf"\bto\s+the\s+{_DIR}\s+of\b"),
+        (
+            "none",
+            r"\b(?:next\s+to|near(?:by)?|beside|besides|by|close\s+(?:to|by)|around|between"
+            r"|among|alongside|along|opposite|across\s+from|in\s+front\s+of|behind"
+            r"|(?:to\s+the\s+)?(?:left|right)\s+of|facing|past|beyond|under|beneath|below"
+            r"|above)\b",
+        ),
+        ("on-top", r"\b(?:on|at|in|inside|onto|upon)\b"),
+    ]
+]
+_HEADING = re.compile(
+    r"\b(?:i\s*'?\s*a?m\s+|we\s*'?\s*(?:re|are)\s+)?(?:facing|heading|looking|walking|going|"
+    r"driving|moving)\s+(?:towards?\s+)?(?:the\s+)?(north|south|east|west)(?:wards?)?\b",
+    re.IGNORECASE,
+)
+_NUMBER_WORDS = {
+    "a": 1,
+    "one": 1,
+    "two": 2,
+    "three": 3,
+    "four": 4,
+    "five": 5,
+    "six": 6,
+    "seven": 7,
+    "eight": 8,
+    "nine": 9,
+    "ten": 10,
+    "eleven": 11,
+    "twelve": 12,
+    "fifteen": 15,
+    "twenty": 20,
+    "thirty": 30,
+    "a couple of": 2,
+    "a few": 3,
+}
+_NUMBER_WORD = "|".join(sorted(_NUMBER_WORDS, key=len, reverse=True))
+_UNIT = r"(?P<unit>m|meters?|metres?|yards?|yd|ft|feet|foot|steps?)"
+_DISTANCE = re.compile(
+    rf"\b(?:(?P<value>\d+(?:\.\d+)?)\s*|(?P<word>{_NUMBER_WORD})\s+){_UNIT}\b", re.IGNORECASE
+)
+_UNIT_M = {"m": 1.0, "meter": 1.0, "metre": 1.0, "yard": 0.9144, "yd": 0.9144, "ft": 0.3048}
+_UNIT_M.update({"feet": 0.3048, "foot": 0.3048, "step": 0.75})
+_CLAUSE = re.compile(r",|;|:|\band\b|\bbut\b|\bwhile\b|\bwhereas\b|\bwith\b", re.IGNORECASE)
+_SENTENCE = re.compile(r"[^.!?\n]+")
+# Words that carry no object, relation or distance: not reported as skipped.
+_FUNCTION_WORDS = frozenset(
+    "a an the is am are was be being there here it its this that these those i i'm im me my "
+    "we us our you your of to and or but with some any few several many lots lot one two three "
+    "four five six seven eight nine ten just right directly immediately exactly about around "
+    "roughly approximately maybe perhaps probably also too very quite really so then see can "
+    "stand standing stood sit sitting wait waiting walk walking stop stopped located situated "
+    "lies lie lying stands found find side there's it's i've got have has which who where "
+    "what pose position currently now am".split()
+)
+_WORD = re.compile(r"[A-Za-z][A-Za-z'-]*")
+
+
+@dataclass(frozen=True)
+class Hint:
+    """One object mention as read.
+
+    ``start``/``end``: character span in the description; ``class_name``: one of
+    ``labels.CLASS_NAMES``; ``color``: one of ``labels.COLOR_NAMES`` or None;
+    ``relation``: where the position is relative to the object (``north``, ``east``,
+    ``south``, ``west``, ``on-top``) or None (no direction given, or one that needs a
+    heading); ``distance_m``: the distance given, or None; ``warning``: what the reader
+    could not use, or None."""
+
+    start: int
+    end: int
+    text: str
+    class_name: str
+    color: str | None
+    relation: str | None
+    distance_m: float | None = None
+    warning: str | None = None
+
+    def canonical(self) -> str:
+        """The hint in the template's words, for the models: ``The pose is west of a gray
+        pole.`` (``near`` where no direction is known, no colour where none was given)."""
+        thing = f"{self.color} {self.class_name}" if self.color else self.class_name
+        if self.relation is None:
+            return f"The pose is near a {thing}."
+        return f"The pose is {self.relation} of a {thing}."
+
+    def to_dict(self) -> dict:
+        return {
+            "span": [self.start, self.end],
+            "text": self.text,
+            "class": self.class_name,
+            "color": self.color,
+            "relation": self.relation,
+            "distance_m": self.distance_m,
+            "warning": self.warning,
+        }
+
+
+@dataclass(frozen=True)
+class Reading:
+    """A description as read: its hints, the heading used (or None), the spans of the
+    words that were skipped, and warnings about the whole description."""
+
+    text: str
+    hints: list[Hint]
+    heading: str | None = None
+    skipped: list[tuple[int, int]] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+    def canonical(self) -> list[str]:
+        return [h.canonical() for h in self.hints]
+
+    def skipped_words(self) -> list[str]:
+        return [self.text[a:b] for a, b in self.skipped]
+
+    def to_dict(self) -> dict:
+        return {
+            "hints": [h.to_dict() for h in self.hints],
+            "heading": self.heading,
+            "skipped": [{"span": [a, b], "text": self.text[a:b]} for a, b in self.skipped],
+            "warnings": list(self.warnings),
+        }
+
+
+def _rotate(heading: str, body: str) -> str:
+    """The compass bearing of a body direction for a speaker facing ``heading``."""
+    turn = {"front": 0, "ahead": 0, "right": 1, "back": 2, "behind": 2, "left": 3}[body]
+    return COMPASS[(COMPASS.index(heading) + turn) % 4]
+
+
+@dataclass
+class _Cue:
+    start: int
+    end: int
+    kind: str
+    word: str | None  # the direction word (compass or body), if any
+
+
+def _cues(sentence: str, taken: list[tuple[int, int]]) -> list[_Cue]:
+    """Relation cues of a sentence, the more specific first claiming their characters."""
+    claimed = list(taken)
+    found = []
+    for kind, pattern in _CUES:
+        for m in pattern.finditer(sentence):
+            if any(m.start() < b and a < m.end() for a, b in claimed):
+                continue
+            word = next((g for g in m.groups() if g), None) if m.groups() else None
+            found.append(_Cue(m.start(), m.end(), kind, word.lower() if word else None))
+            claimed.append((m.start(), m.end()))
+    return found
+
+
+def _direction_word(word: str) -> tuple[str, str | None]:
+    """The first compass point of a direction word and a note when there was more to it:
+    "north-east" -> ("north", "'north-east' read as north")."""
+    first = re.match(r"north|south|east|west", word).group(0)
+    rest = re.sub(r"ern", "", word[len(first) :]).strip(" -")
+    return first, (f"'{word}' read as {first}" if rest else None)
+
+
+def _relation(cue: _Cue | None, heading: str | None) -> tuple[str | None, str | None]:
+    """The relation a cue gives a mention, and a warning when it gives less than it said."""
+    if cue is None:
+        return None, "no direction given"
+    if cue.kind == "on-top":
+        return "on-top", None
+    if cue.kind == "none":
+        return None, None
+    if cue.kind == "body":
+        if heading is None:
+            return None, f"'{cue.word}' ignored: no heading (say 'facing north' or pass one)"
+        return OPPOSITE[_rotate(heading, cue.word)], None
+    direction, note = _direction_word(cue.word)
+    return (OPPOSITE[direction] if cue.kind == "ego" else direction), note
+
+
+def _clauses(sentence: str) -> list[tuple[int, int]]:
+    bounds, start = [], 0
+    for m in _CLAUSE.finditer(sentence):
+        bounds.append((start, m.start()))
+        start = m.end()
+    bounds.append((start, len(sentence)))
+    return bounds
+
+
+def _read_sentence(
+    sentence: str, offset: int, heading: str | None
+) -> tuple[list[Hint], list[tuple[int, int]]]:
+    mentions = list(_MENTION.finditer(sentence))
+    used = [(m.start(), m.end()) for m in mentions]
+    heading_spans = [(m.start(), m.end()) for m in _HEADING.finditer(sentence)]
+    cues = _cues(sentence, used + heading_spans)
+    # A place word ("on", "at", "in") counts only right before a mention ("on the pavement").
+    cues = [
+        c
+        for c in cues
+        if c.kind != "on-top"
+        or "top" in sentence[c.start : c.end].lower()
+        or _before_mention(sentence, c, mentions)
+    ]
+    distances = [
+        (m.start(), m.end(), _metres(m.group("value") or m.group("word"), m.group("unit")))
+        for m in _DISTANCE.finditer(sentence)
+    ]
+    clauses = _clauses(sentence)
+
+    def clause_of(position: int) -> int:
+        return next(i for i, (a, b) in enumerate(clauses) if position <= b)
+
+    cue_in: dict[int, list[_Cue]] = {}
+    for cue in cues:
+        cue_in.setdefault(clause_of(cue.start), []).append(cue)
+    hints = []
+    for i, m in enumerate(mentions):
+        c = clause_of(m.start())
+        # A cue about an object ("west of", "next to", "on") governs the mention it
+        # stands right before; one about the speaker ("to my east") its whole clause.
+        previous_end = mentions[i - 1].end() if i else 0
+        own = [
+            q
+            for q in cue_in.get(c, [])
+            if q.kind in ("compass", "none", "on-top")
+            and previous_end <= q.start
+            and q.end <= m.start()
+        ]
+        speaker = [q for q in cue_in.get(c, []) if q.kind in ("ego", "body")]
+        if own:
+            cue = max(own, key=lambda q: q.end)
+        elif speaker:
+            cue = min(speaker, key=lambda q: _gap(q, m))
+        else:  # the next clause's cue, else the previous one's
+            later = [j for j in cue_in if j > c]
+            earlier = [j for j in cue_in if j < c]
+            options = cue_in[min(later)] if later else cue_in[max(earlier)] if earlier else []
+            cue = min(options, key=lambda q: _gap(q, m), default=None)
+        relation, warning = _relation(cue, heading)
+        near = [d for d in distances if clause_of(d[0]) == c]
+        distance = min(near, key=lambda d: abs(d[0] - m.start()))[2] if near else None
+        colors = [g for g in (m.group("color1"), m.group("color2")) if g]
+        modifier = m.group("modifier").lower() if m.group("modifier") else None
+        color = color_of(modifier, colors) if colors else None
+        hints.append(
+            Hint(
+                start=offset + m.start(),
+                end=offset + m.end(),
+                text=m.group(0),
+                class_name=_PHRASES[m.group("name").lower()],
+                color=color,
+                relation=relation,
+                distance_m=distance,
+                warning=warning,
+            )
+        )
+    consumed = used + heading_spans + [(c.start, c.end) for c in cues]
+    consumed += [(a, b) for a, b, _ in distances]
+    skipped = [
+        (offset + w.start(), offset + w.end())
+        for w in _WORD.finditer(sentence)
+        if w.group(0).lower() not in _FUNCTION_WORDS
+        and not any(a <= w.start() < b for a, b in consumed)
+    ]
+    return hints, skipped
+
+
+def _before_mention(sentence: str, cue: _Cue, mentions: list[re.Match]) -> bool:
+    """Whether only articles and quantity words stand between ``cue`` and a mention."""
+    for m in mentions:
+        between = sentence[cue.end : m.start()].strip().lower()
+        if m.start() >= cue.end and re.fullmatch(r"(?:(?:the|a|an|some|this|that)\s*)?", between):
+            return True
+    return False
+
+
+def _gap(cue: _Cue, mention: re.Match) -> int:
+    if cue.end <= mention.start():
+        return mention.start() - cue.end
+    return max(cue.start - mention.end(), 0)
+
+
+def _metres(value: str, unit: str) -> float:
+    value = value.lower()
+    number = float(value) if value[0].isdigit() else float(_NUMBER_WORDS[value])
+    unit = unit.lower()
+    unit = unit[:-1] if unit.endswith("s") and unit not in ("s",) else unit
+    return round(number * _UNIT_M.get(unit, 1.0), 2)
+
+
+def read_description(text: str, heading: str | None = None) -> Reading:
+    """The hints of a description in any English words.
+
+    ``heading``: the way the speaker faces (``north``/``east``/``south``/``west``), for
+    "left", "right", "in front" and "behind"; a heading the text gives ("facing north")
+    wins. Raises ``InputError`` for a text that is not a string, is empty, longer than
+    ``MAX_CHARACTERS`` or ``MAX_SENTENCES`` sentences, or names no object it recognises
+    (the message says what was understood and gives an example); unknown words are
+    skipped, not refused."""
+    if not isinstance(text, str):
+        raise InputError(f"description: expected text, got {type(text).__name__}")
+    if len(text) > MAX_CHARACTERS:
+        raise InputError(f"description: {len(text)} characters, at most {MAX_CHARACTERS}")
+    if heading is not None and heading not in COMPASS:
+        raise InputError(f"heading: {heading!r} is not one of {', '.join(COMPASS)}")
+    sentences = [m for m in _SENTENCE.finditer(text) if m.group(0).strip()]
+    if not sentences:
+        raise InputError(f"description: empty text; describe what is around you, e.g. {EXAMPLE!r}")
+    if len(sentences) > MAX_SENTENCES:
+        raise InputError(f"description: {len(sentences)} sentences, at most {MAX_SENTENCES}")
+    stated = [m.group(1).lower() for m in _HEADING.finditer(text)]
+    warnings = []
+    if stated:
+        if heading is not None and stated[-1] != heading:
+            warnings.append(f"heading {stated[-1]} from the text used, not {heading}")
+        heading = stated[-1]
+    hints, skipped = [], []
+    for m in sentences:
+        found, missed = _read_sentence(m.group(0), m.start(), heading)
+        hints += found
+        skipped += missed
+    if not hints:
+        understood = f"facing {heading}" if heading else "nothing"
+        words = ", ".join(repr(text[a:b]) for a, b in skipped[:8]) or "none"
+        raise InputError(
+            f"description: no object recognised (understood: {understood}; words not "
+            f"understood: {words}); name the things around you, e.g. {EXAMPLE!r}"
+        )
+    return Reading(text, hints, heading, skipped, warnings)
