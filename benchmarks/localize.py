@@ -28,7 +28,8 @@ import torch
 from common import machine, percentiles, write_results
 
 from text2pos.inputs.database import cell_batch, to_device
-from text2pos.localize import Localizer, parse_description
+from text2pos.language.reader import read_description
+from text2pos.localize import Localizer
 from text2pos.training.augment import Augmentation, flip_centers
 
 
@@ -95,13 +96,13 @@ def main() -> None:
         localizer.localize(text, k=10)
         full = (time.perf_counter() - t) * 1000
         t = time.perf_counter()
-        localizer.retrieve([parse_description(text, localizer.vocabulary)], 10)
+        localizer.retrieve([read_description(text).canonical()], 10)
         coarse = (time.perf_counter() - t) * 1000
         if i >= 10:
             single_full.append(full)
             single_coarse.append(coarse)
 
-    hints = [parse_description(t) for t in texts[: args.batch]]
+    hints = [read_description(t).canonical() for t in texts[: args.batch]]
     t = time.perf_counter()
     top, _ = localizer.retrieve(hints, 10)
     coarse_qps = len(hints) / (time.perf_counter() - t)

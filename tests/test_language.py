@@ -37,7 +37,10 @@ def read(text, heading=None):
         ("I'm in a parking lot", [("parking", None, "on-top")]),
         # several objects in one sentence
         ("I'm between a lamp and a bin.", [("lamp", None, None), ("trash bin", None, None)]),
-        ("A bin and two poles to my north.", [("trash bin", None, "south"), ("pole", None, "south")]),
+        (
+            "A bin and two poles to my north.",
+            [("trash bin", None, "south"), ("pole", None, "south")],
+        ),
         (
             "There's a bin to my north and a tree to my east.",
             [("trash bin", None, "south"), ("vegetation", None, "west")],

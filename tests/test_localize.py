@@ -5,7 +5,8 @@ import pytest
 
 from text2pos import cli
 from text2pos.errors import InputError
-from text2pos.localize import MAX_CHARACTERS, Localizer, parse_description
+from text2pos.language.reader import read_description
+from text2pos.localize import Localizer
 
 
 @pytest.fixture(scope="module")
@@ -18,35 +19,42 @@ def a_description(localizer, d=0):
     return " ".join(str(h) for h in localizer.database.desc_hints[d])
 
 
-def test_parse_description_splits_hints():
-    hints = parse_description(
-        "The pose is west of a  dark-green vegetation. the pose is north of a gray pole"
-    )
-    assert hints == [
-        "The pose is west of a dark-green vegetation.",
-        "the pose is north of a gray pole.",
+def test_template_descriptions_read_back_as_themselves(localizer):
+    """The reader gives every template hint of the map back in the same words, so the
+    models see template descriptions exactly as before."""
+    for sentence in sorted(set(localizer.database.desc_hints.ravel().tolist())):
+        assert read_description(sentence).canonical() == [sentence]
+
+
+def test_free_text_localizes_and_says_what_it_read(localizer):
+    result = localizer.localize("There's a purple bridge to my east. Hmm, I'm on a footpath.", k=3)
+    assert len(result) == 3 and [a.rank for a in result] == [1, 2, 3]
+    hints = result.reading.hints
+    assert [(h.class_name, h.relation) for h in hints] == [
+        ("bridge", "west"),
+        ("sidewalk", "on-top"),
     ]
+    assert result.reading.skipped_words() == ["Hmm"]
+    # words the training hints lack are read, not refused, and said
+    from text2pos.models.text import tokenize
+
+    known = set(localizer.vocabulary)
+    unseen = sorted({w for h in result.reading.canonical() for w in tokenize(h)} - known)
+    if unseen:
+        assert all(repr(w) in result.warnings[0] for w in unseen)
+    else:
+        assert result.warnings == []
+    out = result.to_dict()
+    assert out["hints"][0]["class"] == "bridge" and len(out["answers"]) == 3
 
 
-@pytest.mark.parametrize(
-    "text, message",
-    [
-        ("", "empty"),
-        ("   . . ", "empty"),
-        ("The pose is west of a gray unicorn.", "names no object class"),
-        ("x" * (MAX_CHARACTERS + 1), "characters"),
-        ("The pose is west of a pole. " * 40, "sentences"),
-        (42, "expected text"),
-    ],
-)
-def test_bad_descriptions_are_refused(text, message):
-    with pytest.raises(InputError, match=message):
-        parse_description(text)
-
-
-def test_unknown_words_are_refused(localizer):
-    with pytest.raises(InputError, match="unknown word.*'purple'"):
-        localizer.localize("The pose is west of a purple pole.")
+def test_heading_turns_body_directions(localizer):
+    left = localizer.localize("a grey pole on my left", k=1, heading="north")
+    assert left.reading.hints[0].relation == "east"
+    unknown = localizer.localize("a grey pole on my left", k=1)
+    assert unknown.reading.hints[0].relation is None and "no heading" in (
+        unknown.reading.hints[0].warning
+    )
 
 
 @pytest.mark.parametrize("k", [0, -1, 10_000, 2.5, "3", True])
@@ -68,7 +76,7 @@ def test_localize_ranks_cells_of_the_map(localizer):
         # the fine estimate lies in (or at the edge of) its cell
         assert np.all(np.abs(np.array(a.xy) - db.cell_center_w[c]) <= db.cell_size[c] / 2 + 1)
     # faiss ranks as scoring every cell by hand
-    hints = [parse_description(a_description(localizer))]
+    hints = [read_description(a_description(localizer)).canonical()]
     brute = localizer.cell_embeddings @ localizer.embed_descriptions(hints)[0]
     assert [a.cell_index for a in answers] == np.argsort(-brute)[:5].tolist()
     np.testing.assert_allclose(scores, np.sort(brute)[::-1][:5], rtol=1e-5)
@@ -77,7 +85,7 @@ def test_localize_ranks_cells_of_the_map(localizer):
 def test_added_index_rows_answer_in_their_cell(tiny_data, tiny_models):
     coarse, fine = tiny_models
     localizer = Localizer.load(tiny_data, coarse, fine, split="val")
-    hints = [parse_description(a_description(localizer))]
+    hints = [read_description(a_description(localizer)).canonical()]
     query = localizer.embed_descriptions(hints)
     before, _ = localizer.retrieve(hints, 3)
     target = int(before[0, -1])  # ranked third so far
@@ -99,7 +107,7 @@ def test_cached_hint_states_give_the_text_encoders_outputs(localizer):
     from text2pos.inputs.text import TextInputs
     from text2pos.localize import HintStates
 
-    hints = [parse_description(a_description(localizer, d)) for d in range(4)]
+    hints = [read_description(a_description(localizer, d)).canonical() for d in range(4)]
     for model, inputs in (
         (localizer.coarse, localizer.coarse_text),
         (localizer.fine, localizer.fine_text),
@@ -159,8 +167,18 @@ def test_localize_cli(tiny_data, tiny_models, localizer, capsys):
     text = a_description(localizer, 3)
     args = ["localize", "--data", str(tiny_data), "--coarse", str(coarse), "--fine", str(fine)]
     assert cli.main(args + ["--k", "3", "--json", text]) == 0
-    answers = json.loads(capsys.readouterr().out)
+    out = json.loads(capsys.readouterr().out)
+    answers = out["answers"]
     assert len(answers) == 3 and {"x", "y", "cell_id", "score", "scene"} <= set(answers[0])
+    assert len(out["hints"]) == 6 and {"span", "class", "color", "relation"} <= set(out["hints"][0])
+    free = "There's a grey pole to my left, hmm, and I'm on the pavement."
+    assert cli.main(args + ["--k", "2", "--heading", "north", free]) == 0
+    shown = capsys.readouterr().out
+    assert (
+        "'grey pole': gray pole, east" in shown
+        and "'pavement': any colour sidewalk, on-top" in (shown)
+    )
+    assert "skipped: 'hmm'" in shown and "| rank |" in shown
     assert cli.main(args + ["--k", "0", text]) == 2
     assert "k:" in capsys.readouterr().err
     assert cli.main(args + [""]) == 2

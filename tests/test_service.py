@@ -36,6 +36,9 @@ def test_localize_answers(service, client):
     assert r.status_code == 200
     body = r.json()
     assert len(body["hints"]) == 6 and len(body["answers"]) == 4
+    assert {"span", "text", "class", "color", "relation", "distance_m", "warning"} == set(
+        body["hints"][0]
+    )
     direct = localizer.localize(text, k=4)
     for got, want in zip(body["answers"], direct):
         assert got["cell_id"] == want.cell_id and got["rank"] == want.rank
@@ -66,8 +69,8 @@ def test_maps_examples_health_docs(service, client):
     "body, status, message",
     [
         ({"text": ""}, 400, "empty"),
-        ({"text": "hello there"}, 400, "names no object class"),
-        ({"text": "The pose is west of a purple pole."}, 400, "unknown word"),
+        ({"text": "hello there"}, 400, "no object recognised"),
+        ({"text": "a pole to my left", "heading": "up"}, 422, "heading"),
         ({"text": "The pose is west of a gray pole. " * 70}, 422, "text"),
         ({"text": 5}, 422, "text"),
         ({"text": "The pose is west of a gray pole.", "k": 0}, 422, "k"),
@@ -83,6 +86,27 @@ def test_bad_requests_get_4xx_json(client, body, status, message):
     r = client.post("/localize", json=body)
     assert r.status_code == status
     assert message in r.json()["error"]
+
+
+def test_free_text_is_read_and_shown(client):
+    text = "Facing north, there's a light grey lamp post on my left. I'm on the pavement, hmm."
+    r = client.post("/localize", json={"text": text, "k": 2})
+    assert r.status_code == 200
+    body = r.json()
+    assert body["heading"] == "north"
+    lamp, pavement = body["hints"]
+    assert (lamp["class"], lamp["color"], lamp["relation"]) == ("lamp", "bright-gray", "east")
+    assert text[lamp["span"][0] : lamp["span"][1]] == lamp["text"]
+    assert (pavement["class"], pavement["relation"]) == ("sidewalk", "on-top")
+    assert [w["text"] for w in body["skipped"]] == ["hmm"]
+    # the same words with the heading from the request
+    r = client.post(
+        "/localize", json={"text": "a lamp post on my left", "k": 2, "heading": "south"}
+    )
+    assert r.json()["hints"][0]["relation"] == "west"
+    # a class name the tiny training hints may lack is never refused
+    r = client.post("/localize", json={"text": "a purple bridge to my east", "k": 2})
+    assert r.status_code == 200 and r.json()["hints"][0]["class"] == "bridge"
 
 
 def test_malformed_bodies(client):
@@ -178,10 +202,13 @@ def test_page_in_headless_chromium(server, service, tmp_path):
         page.fill("#text", "")
         page.click("#submit")
         page.wait_for_selector("#status.error")
-        page.fill("#text", description(localizer, 1))
+        page.fill("#text", "There's a grey building to my east, hmm, and I'm on the pavement.")
         page.click("#submit")
         page.wait_for_function(BEST_GUESS)
         assert page.locator("#answers li.answer").count() == 5
+        assert page.locator("#understood mark").all_inner_texts() == ["grey building", "pavement"]
+        assert page.locator("#understood s").all_inner_texts() == ["hmm"]
+        assert "building; you are west of it" in page.locator("#understood li").first.inner_text()
         shot = tmp_path / "page.png"
         page.screenshot(path=str(shot))
         browser.close()

@@ -146,16 +146,28 @@ def _load_localizer(args: argparse.Namespace):
 
 
 def _localize(args: argparse.Namespace) -> None:
-    from text2pos.localize import parse_description
+    from text2pos.language.reader import read_description
 
-    parse_description(args.text)  # fail on a bad description before loading anything
+    read_description(args.text, args.heading)  # fail on a bad description before loading
     localizer = _load_localizer(args)
-    answers = localizer.localize(args.text, k=args.k)
+    result = localizer.localize(args.text, k=args.k, heading=args.heading)
     if args.json:
-        print(json.dumps([{**vars(a), "xy": list(a.xy)} for a in answers], indent=2))
+        print(json.dumps(result.to_dict(), indent=2))
         return
-    print("| rank | x (m) | y (m) | scene | cell | score |\n|---|---|---|---|---|---|")
-    for a in answers:
+    reading = result.reading
+    print("Read as:" + (f" (facing {reading.heading})" if reading.heading else ""))
+    for h in reading.hints:
+        relation = h.relation or "no direction"
+        extra = (f", {h.distance_m:g} m" if h.distance_m is not None else "") + (
+            f" ({h.warning})" if h.warning else ""
+        )
+        print(f"  {h.text!r}: {h.color or 'any colour'} {h.class_name}, {relation}{extra}")
+    if reading.skipped:
+        print("  skipped: " + ", ".join(repr(w) for w in reading.skipped_words()))
+    for warning in reading.warnings + result.warnings:
+        print(f"  note: {warning}")
+    print("\n| rank | x (m) | y (m) | scene | cell | score |\n|---|---|---|---|---|---|")
+    for a in result:
         print(f"| {a.rank} | {a.x:.1f} | {a.y:.1f} | {a.scene} | {a.cell_id} | {a.score:.3f} |")
 
 
@@ -296,10 +308,19 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "localize", help="find where a description places you in a map", formatter_class=fmt
     )
-    p.add_argument("text", help='the description, e.g. "The pose is west of a gray pole. ..."')
+    p.add_argument(
+        "text",
+        help='the description in your words, e.g. "There is a grey lamp post to my east and '
+        "I'm standing on the pavement.\"",
+    )
     _pipeline_arguments(p, "RUN/fine.pt (without it: the retrieved cells' centres)")
     p.add_argument("--split", help="search one split's scenes only (default: all)")
     p.add_argument("--k", type=int, default=10, help="answers to return")
+    p.add_argument(
+        "--heading",
+        choices=["north", "east", "south", "west"],
+        help="the way you face, for left/right/in front/behind (or say 'facing north')",
+    )
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.set_defaults(func=_localize)
 

@@ -2,8 +2,9 @@
 product over unit embeddings), the fine model places the position in each retrieved cell.
 
 >>> localizer = Localizer.load(DATA, "run/coarse.pt", "run/fine.pt")
->>> answers = localizer.localize("The pose is west of a dark-green vegetation. ...", k=10)
->>> answers[0].xy, answers[0].cell_id, answers[0].score
+>>> result = localizer.localize("There's a grey lamp post to my east, I'm on the pavement.")
+>>> result.reading.hints    # the description as read: class, colour, relation, span
+>>> result[0].xy, result[0].cell_id, result[0].score
 
 The cell embeddings are computed once per (model, dataset) and saved beside the coarse
 checkpoint (``RUN/cell_index/``); they are rebuilt when the checkpoint, the PointNet++
@@ -14,9 +15,9 @@ from __future__ import annotations
 
 import hashlib
 import os
-import re
 from collections import OrderedDict
-from dataclasses import dataclass
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -35,14 +36,12 @@ from text2pos.inputs.database import (
 from text2pos.inputs.features import file_digest
 from text2pos.inputs.text import TextInputs, read_sentence_cache
 from text2pos.io import save_npz
-from text2pos.labels import CLASS_NAMES, named_class
+from text2pos.language.reader import Reading, read_description
 from text2pos.models.checkpoint import load_model
 from text2pos.models.coarse import CoarseModel
 from text2pos.models.fine import FineModel
 from text2pos.models.text import LSTMTextEncoder, encode_tokens, tokenize
 
-MAX_CHARACTERS = 2000
-MAX_HINTS = 32
 MAX_K = 100
 
 
@@ -63,41 +62,36 @@ class Answer:
     def xy(self) -> tuple[float, float]:
         return (self.x, self.y)
 
+    def to_dict(self) -> dict:
+        return {**asdict(self), "xy": list(self.xy)}
 
-def parse_description(text: str, vocabulary: list[str] | None = None) -> list[str]:
-    """The hints of a description: its sentences, each naming an object class.
 
-    Raises ``InputError`` for a non-string or empty text, a text over ``MAX_CHARACTERS``
-    or ``MAX_HINTS`` sentences, a sentence that names no object class, and (with a
-    vocabulary) words the model never saw in training.
-    """
-    if not isinstance(text, str):
-        raise InputError(f"description: expected text, got {type(text).__name__}")
-    if len(text) > MAX_CHARACTERS:
-        raise InputError(f"description: {len(text)} characters, at most {MAX_CHARACTERS}")
-    sentences = [s.strip() for s in re.split(r"[.!?;\n]+", text) if s.strip()]
-    if not sentences:
-        raise InputError("description: empty text, give hints like 'The pose is west of a pole.'")
-    if len(sentences) > MAX_HINTS:
-        raise InputError(f"description: {len(sentences)} sentences, at most {MAX_HINTS}")
-    hints = [" ".join(s.split()) + "." for s in sentences]
-    for i, hint in enumerate(hints):
-        if named_class(hint) == 0:
-            raise InputError(
-                f"description: sentence {i + 1} ({hint!r}) names no object class; known: "
-                + ", ".join(CLASS_NAMES[1:])
-            )
-    if vocabulary is not None:
-        known = set(vocabulary)
-        unknown = sorted({w for h in hints for w in tokenize(h) if w not in known})
-        if unknown:
-            raise InputError(
-                "description: unknown word(s) "
-                + ", ".join(repr(w) for w in unknown)
-                + "; describe objects as 'The pose is <north|east|south|west|on-top> of a "
-                "<colour> <class>.'"
-            )
-    return hints
+@dataclass(frozen=True)
+class Localization:
+    """The answers to a description, best first (iterating a ``Localization`` gives its
+    answers), the description as read, and warnings about what the models could not use
+    (words the training hints never had)."""
+
+    reading: Reading
+    answers: list[Answer]
+    warnings: list[str]
+
+    def __iter__(self) -> Iterator[Answer]:
+        return iter(self.answers)
+
+    def __len__(self) -> int:
+        return len(self.answers)
+
+    def __getitem__(self, i: int) -> Answer:
+        return self.answers[i]
+
+    def to_dict(self) -> dict:
+        reading = self.reading.to_dict()
+        return {
+            **reading,
+            "warnings": reading["warnings"] + self.warnings,
+            "answers": [a.to_dict() for a in self.answers],
+        }
 
 
 def _load_model(path: Path, kind: str, device: str):
@@ -183,7 +177,8 @@ class Localizer:
             self.coarse_text = HintStates(coarse.text, coarse_text.vocabulary, device)
         if fine_text is not None and fine_text.kind == "lstm":
             self.fine_text = HintStates(fine.text, fine_text.vocabulary, device)
-        self.vocabulary = coarse_text.vocabulary
+        # the words the word LSTM knows (None for a sentence encoder, which knows all)
+        self.vocabulary = coarse_text.vocabulary if coarse_text.kind == "lstm" else None
         self.cell_embeddings, self.cell_ids = cell_embeddings, cell_ids
         self.index = faiss.IndexFlatIP(cell_embeddings.shape[1])
         self.index.add(cell_embeddings)
@@ -306,18 +301,22 @@ class Localizer:
             result["matched_mean_xy"] = mean_xy
         return result
 
-    def localize(self, text: str, k: int = 10) -> list[Answer]:
-        """The k best answers for a description, best first."""
+    def localize(self, text: str, k: int = 10, heading: str | None = None) -> Localization:
+        """The k best answers for a description in any English words, best first, with the
+        description as read (``language.reader``): its hints go to the models in the
+        template's words. ``heading`` (north/east/south/west): the way the speaker faces,
+        for "left", "right", "in front" and "behind"."""
         if (
             isinstance(k, bool)
             or not isinstance(k, int)
             or not 1 <= k <= min(MAX_K, self.num_cells)
         ):
             raise InputError(f"k: {k!r} is not a whole number in 1..{min(MAX_K, self.num_cells)}")
-        hints = parse_description(text, self.vocabulary)
+        reading = read_description(text, heading)
+        hints = reading.canonical()
         cells, scores = self.retrieve([hints], k)
         positions = self.refine([hints], cells)
-        return [
+        answers = [
             Answer(
                 rank=r + 1,
                 x=float(positions[0, r, 0]),
@@ -328,6 +327,21 @@ class Localizer:
                 score=float(scores[0, r]),
             )
             for r, c in enumerate(cells[0])
+        ]
+        return Localization(reading, answers, self._unseen_words(hints))
+
+    def _unseen_words(self, hints: list[str]) -> list[str]:
+        """Warnings for the words of the hints that the training hints never had: the
+        word models read them as unknown."""
+        if self.vocabulary is None:
+            return []
+        known = set(self.vocabulary)
+        unseen = sorted({w for h in hints for w in tokenize(h) if w not in known})
+        if not unseen:
+            return []
+        return [
+            "not in the training hints, read by the models as unknown: "
+            + ", ".join(repr(w) for w in unseen)
         ]
 
 

@@ -1,7 +1,8 @@
 """``text2pos serve``: FastAPI app over a loaded ``Localizer``.
 
-- ``POST /localize`` ``{"text": "...", "k": 10}``: the top-k answers (world xy, cell id and
-  box, score) and the hints as parsed;
+- ``POST /localize`` ``{"text": "...", "k": 10, "heading": null}``: the top-k answers
+  (world xy, cell id and box, score) and the description as read (its hints with their
+  spans, class, colour, relation, distance and warnings; the words skipped);
 - ``GET /maps``: the districts and their extents; ``GET /maps/{scene}/points``: a
   subsample of a district's points with their classes, for the page's map;
 - ``GET /examples``: a few descriptions of the map to try; ``GET /health``;
@@ -21,6 +22,7 @@ import asyncio
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import asynccontextmanager
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import torch
@@ -34,7 +36,8 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from text2pos.dataset import schema
 from text2pos.errors import InputError
 from text2pos.labels import CLASS_COLORS, CLASS_NAMES
-from text2pos.localize import MAX_CHARACTERS, MAX_K, Localizer, parse_description
+from text2pos.language.reader import MAX_CHARACTERS, OPPOSITE, read_description
+from text2pos.localize import MAX_K, Localizer
 
 STATIC = Path(__file__).parent / "static"
 MAX_BODY_BYTES = 16_384
@@ -43,8 +46,26 @@ MAX_BODY_BYTES = 16_384
 class LocalizeRequest(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True)
 
-    text: str = Field(max_length=MAX_CHARACTERS, description="the description")
+    text: str = Field(max_length=MAX_CHARACTERS, description="the description, in any words")
     k: int = Field(default=10, ge=1, le=MAX_K, description="answers to return")
+    heading: Literal["north", "east", "south", "west"] | None = Field(
+        default=None, description="the way the speaker faces, for left/right/in front/behind"
+    )
+
+
+class HintOut(BaseModel):
+    span: list[int] = Field(description="characters start, end of the mention in the text")
+    text: str
+    class_: str = Field(alias="class")
+    color: str | None
+    relation: str | None = Field(description="where the position is relative to the object")
+    distance_m: float | None
+    warning: str | None
+
+
+class SkippedOut(BaseModel):
+    span: list[int]
+    text: str
 
 
 class AnswerOut(BaseModel):
@@ -58,7 +79,10 @@ class AnswerOut(BaseModel):
 
 
 class LocalizeResponse(BaseModel):
-    hints: list[str]
+    hints: list[HintOut]
+    heading: str | None
+    skipped: list[SkippedOut]
+    warnings: list[str]
     answers: list[AnswerOut]
 
 
@@ -108,10 +132,11 @@ def create_app(localizer: Localizer, data: Path, max_points: int = 60_000) -> Fa
             }
         )
     rng = np.random.default_rng(0)
-    examples = [
-        " ".join(str(h) for h in db.desc_hints[d])
-        for d in rng.choice(db.num_descriptions, min(6, db.num_descriptions), replace=False)
-    ]
+    picked = rng.choice(db.num_descriptions, min(6, db.num_descriptions), replace=False)
+    templates = [" ".join(str(h) for h in db.desc_hints[d]) for d in picked]
+    # half of the examples in a person's words, half in the template's
+    examples = [_in_own_words(t) for t in templates[: len(templates) // 2]]
+    examples += templates[len(templates) // 2 :]
 
     @app.middleware("http")
     async def limit_body(request: Request, call_next):
@@ -160,14 +185,14 @@ def create_app(localizer: Localizer, data: Path, max_points: int = 60_000) -> Fa
 
     @app.post("/localize", response_model=LocalizeResponse)
     async def localize(request: LocalizeRequest) -> LocalizeResponse:
-        hints = parse_description(request.text, localizer.vocabulary)
+        read_description(request.text, request.heading)  # refuse before queueing
         if request.k > localizer.num_cells:
             raise InputError(f"k: {request.k} is more than the {localizer.num_cells} cells")
-        answers = await asyncio.get_running_loop().run_in_executor(
-            worker, localizer.localize, request.text, request.k
+        result = await asyncio.get_running_loop().run_in_executor(
+            worker, localizer.localize, request.text, request.k, request.heading
         )
         out = []
-        for a in answers:
+        for a in result:
             box = [float(v) for v in db.cell_box(a.cell_index)]
             out.append(
                 AnswerOut(
@@ -180,9 +205,30 @@ def create_app(localizer: Localizer, data: Path, max_points: int = 60_000) -> Fa
                     box=[float(v) for v in box],
                 )
             )
-        return LocalizeResponse(hints=hints, answers=out)
+        reading = result.to_dict()
+        return LocalizeResponse(
+            hints=[HintOut(**h) for h in reading["hints"]],
+            heading=reading["heading"],
+            skipped=[SkippedOut(**w) for w in reading["skipped"]],
+            warnings=reading["warnings"],
+            answers=out,
+        )
 
     return app
+
+
+def _in_own_words(template: str) -> str:
+    """A template description as a person might say it, for the page's examples."""
+    parts = []
+    for hint in read_description(template).hints:
+        thing = f"{hint.color} {hint.class_name}" if hint.color else hint.class_name
+        if hint.relation == "on-top":
+            parts.append(f"I'm standing on the {thing}.")
+        elif hint.relation:
+            parts.append(f"There's a {thing} to my {OPPOSITE[hint.relation]}.")
+        else:
+            parts.append(f"I'm near a {thing}.")
+    return " ".join(parts)
 
 
 def _points(data: Path, scene: str, max_points: int) -> dict:

@@ -98,8 +98,9 @@ async function submit() {
     const result = await getJSON("/localize", {
       method: "POST",
       headers: { "Content-Type": "application/json" },
-      body: JSON.stringify({ text, k: Number($("k").value) }),
+      body: JSON.stringify({ text, k: Number($("k").value), heading: $("heading").value || null }),
     });
+    showReading(text, result);
     // the map of the best answer loads first so that the list, the status and the drawing
     // change together: a page (or a test) never sees answers without their map
     const top = result.answers[0];
@@ -117,9 +118,62 @@ async function submit() {
   } catch (error) {
     state.answers = [];
     listAnswers();
+    $("understood").innerHTML = "";
     status(error.message, true);
     draw();
   }
+}
+
+// The description as read: the text with each object mention marked (and what it was read
+// as in its tooltip) and the skipped words struck through, then one line per hint.
+function showReading(text, result) {
+  const box = $("understood");
+  box.innerHTML = "";
+  const marks = [
+    ...result.hints.map((h) => ({ start: h.span[0], end: h.span[1], hint: h })),
+    ...result.skipped.map((w) => ({ start: w.span[0], end: w.span[1], hint: null })),
+  ].sort((a, b) => a.start - b.start);
+  const line = document.createElement("p");
+  line.className = "read-text";
+  let at = 0;
+  marks.forEach((m) => {
+    if (m.start < at) return;
+    line.appendChild(document.createTextNode(text.slice(at, m.start)));
+    const span = document.createElement(m.hint ? "mark" : "s");
+    span.textContent = text.slice(m.start, m.end);
+    span.title = m.hint ? describeHint(m.hint) : "skipped: not understood";
+    line.appendChild(span);
+    at = m.end;
+  });
+  line.appendChild(document.createTextNode(text.slice(at)));
+  box.appendChild(line);
+  const list = document.createElement("ul");
+  list.className = "hints";
+  result.hints.forEach((h) => {
+    const item = document.createElement("li");
+    item.textContent = `"${h.text}": ${describeHint(h)}`;
+    if (h.warning) {
+      const note = document.createElement("em");
+      note.textContent = ` (${h.warning})`;
+      item.appendChild(note);
+    }
+    list.appendChild(item);
+  });
+  result.warnings.forEach((w) => {
+    const item = document.createElement("li");
+    item.className = "warning";
+    item.textContent = w;
+    list.appendChild(item);
+  });
+  box.appendChild(list);
+}
+
+function describeHint(h) {
+  const thing = `${h.color ? h.color + " " : ""}${h.class}`;
+  const where = h.relation === "on-top" ? "standing on it"
+    : h.relation ? `${h.relation} of it` : "near it (no direction)";
+  const distance = h.distance_m === null ? "" : `, ${h.distance_m} m`;
+  return `${thing}; you are ${where}${distance}`;
 }
 
 function listAnswers() {
