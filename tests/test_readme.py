@@ -23,10 +23,8 @@ def test_localize_snippet_runs(tiny_data, tiny_models, capsys):
     code = code.replace('"RUN/coarse.pt"', repr(str(coarse))).replace(
         '"RUN/fine.pt"', repr(str(fine))
     )
-    code = code.replace(
-        '"The pose is west of a dark-green vegetation. ..."',
-        repr("The pose is west of a gray pole. The pose is north of a dark-green vegetation."),
-    )
     exec(code, {})
     lines = capsys.readouterr().out.strip().splitlines()
-    assert len(lines) == 10 and lines[0].startswith("1 (")
+    assert lines[0] == "'pavement' sidewalk None on-top None"
+    assert lines[1] == "'grey lamp post' lamp gray west None"
+    assert len(lines) == 12 and lines[2].startswith("1 (")
