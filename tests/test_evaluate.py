@@ -133,3 +133,25 @@ def test_ablation_curves_draw_each_ablation(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["a.png"]
     width, height = Image.open(path).size
     assert width > 2 * height  # two panels side by side: the empty ablation is left out
+
+
+def test_free_phrasing_rows_and_reader_accuracy(evaluation, tiny_data, tiny_models, tmp_path):
+    """``phrasing="free"``: the template rows as before, the held-out rewrites beside them,
+    and the reader's accuracy per hint."""
+    from text2pos.evaluation import evaluate
+
+    coarse, fine = tiny_models
+    conf = config.replace(config.EvaluateConfig(), phrasing="free", num_examples=1)
+    out = evaluate.main(conf, tiny_data, coarse, fine, "test", tmp_path / "free")
+    summaries = json.loads(out.read_text())
+    template = json.loads((evaluation / "summaries.json").read_text())
+    assert summaries["recall"]["fine"] == template["recall"]["fine"]  # unchanged
+    assert {"coarse_free", "fine_free"} <= set(summaries["recall"])
+    reader = summaries["reader"]
+    assert reader["hints"] == 6 * summaries["num_queries"]
+    accuracy = reader["hint_accuracy"]
+    assert accuracy["all"] <= min(accuracy["class"], accuracy["color"], accuracy["relation"])
+    assert accuracy["class"] > 0.9  # the held-out names are mostly everyday words it knows
+    assert "Held-out phrasing" in (tmp_path / "free" / "report.md").read_text()
+    with pytest.raises(config.ConfigError, match="phrasing"):
+        config.EvaluateConfig(phrasing="poetry")

@@ -165,3 +165,24 @@ def test_every_class_and_colour_name_reads():
     for color in COLOR_NAMES:
         assert read(f"The pose is east of a {color} pole.") == [("pole", color, "east")]
         assert color_of(None, [color]) == color
+
+
+def test_held_out_phrasings_are_seeded_and_one_sentence_per_hint():
+    import numpy as np
+
+    from text2pos.language.phrasing import held_out
+
+    hints = [
+        ("lamp", "gray", "west"),
+        ("sidewalk", None, "on-top"),
+        ("vegetation", "green", "north"),
+    ]
+    a = held_out(hints, np.random.default_rng(3))
+    b = held_out(hints, np.random.default_rng(3))
+    assert a == b
+    sentences, written = a
+    assert len(sentences) == 3 and all(s.endswith(".") for s in sentences)
+    assert [w[0] for w in written] == ["lamp", "sidewalk", "vegetation"]
+    assert written[1][1] is None  # no colour to say
+    texts = {" ".join(held_out(hints, np.random.default_rng(s))[0]) for s in range(20)}
+    assert len(texts) > 10  # many phrasings

@@ -129,7 +129,7 @@ def _evaluate(args: argparse.Namespace) -> None:
 
     _check_device(args.device)
     conf = config_module.replace(config_module.EvaluateConfig(), **_overrides(args))
-    conf = config_module.replace(conf, ablations=args.ablations)
+    conf = config_module.replace(conf, ablations=args.ablations, phrasing=args.phrasing)
     fine = Path(args.fine) if args.fine else None
     path = evaluate.main(conf, Path(args.data), Path(args.coarse), fine, args.split, Path(args.out))
     print(f"wrote {path}")
@@ -300,6 +300,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="evaluation folder")
     p.add_argument(
         "--ablations", action="store_true", help="oracle and random variants, fine-stage ablation"
+    )
+    p.add_argument(
+        "--phrasing",
+        choices=["template", "free"],
+        default="template",
+        help="free: also every description rewritten in everyday words by the held-out "
+        "generator and read back (the *_free rows), with the reader's accuracy",
     )
     p.add_argument("--seed", type=int, help="seed of the random variants and figure picks")
     p.add_argument("--set", action="append", metavar="KEY=JSON", help="any EvaluateConfig field")

@@ -331,6 +331,7 @@ class EvaluateConfig:
     thresholds_m: tuple[float, ...] = (5.0, 10.0, 15.0)
     fine_thresholds_m: tuple[float, ...] = (2.0, 5.0, 10.0)  # the fine-stage ablation
     ablations: bool = False  # oracle and random variants, fine-stage ablation
+    phrasing: str = "template"  # template | free (also every description held-out rewritten)
     num_examples: int = 3  # successes and as many failures in the top-3 figure
     batch_size: int = 512
     seed: int = 0
@@ -341,3 +342,5 @@ class EvaluateConfig:
             raise ConfigError("top_k: give whole numbers of at least 1")
         if not self.thresholds_m or min(self.thresholds_m) <= 0:
             raise ConfigError("thresholds_m: give positive distances")
+        if self.phrasing not in ("template", "free"):
+            raise ConfigError(f"phrasing: {self.phrasing!r} is not template or free")

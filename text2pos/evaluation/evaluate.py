@@ -7,6 +7,9 @@ figures (``EVAL/top3.png``, ``EVAL/recall_vs_threshold.png``).
 
 Variants (recall at top-k within eps metres):
 - ``coarse``: the centre of each retrieved cell; ``fine``: the full pipeline.
+- with ``phrasing="free"`` also ``coarse_free`` and ``fine_free``: every description
+  rewritten in a person's words by the held-out generator (``language.phrasing``, seeded)
+  and read back by the reader; the summary then holds the reader's accuracy per hint.
 - with ``ablations``: ``coarse_oracle`` (the ground-truth cell ranked first, then the
   model's ranking), ``fine_oracle`` (in each retrieved cell the point nearest the truth:
   what ground-truth matches and offsets give, the truth itself in a cell that holds it),
@@ -26,10 +29,13 @@ from tqdm import tqdm
 
 from text2pos import config as config_module
 from text2pos.config import EvaluateConfig
+from text2pos.errors import InputError
 from text2pos.evaluation import plots
 from text2pos.evaluation.report import markdown_report
 from text2pos.inputs.database import CellDatabase, description_hints, hint_positions
 from text2pos.io import save_npz, write_json, write_text
+from text2pos.language.phrasing import held_out
+from text2pos.language.reader import read_description
 from text2pos.localize import Localizer
 from text2pos.metrics import eps_key, errors_m, match_precision_recall, recall_at
 
@@ -48,33 +54,89 @@ def _with_truth_first(top: np.ndarray, truth: np.ndarray) -> np.ndarray:
     return out
 
 
-def predict(localizer: Localizer, conf: EvaluateConfig) -> dict[str, np.ndarray]:
-    """Top-k cells, scores and estimates of every description of the database's split."""
+def predict(
+    localizer: Localizer, conf: EvaluateConfig, hints: list[list[str] | None] | None = None
+) -> dict[str, np.ndarray]:
+    """Top-k cells, scores and estimates of every description of the database's split,
+    from its stored hints or from ``hints`` (one list per description, None for one the
+    reader refused: a miss at every k)."""
     db = localizer.database
     k = min(max(conf.top_k), db.num_cells)
-    top, scores, fine_xy = [], [], []
-    for i in tqdm(range(0, db.num_descriptions, conf.batch_size), desc="evaluate", unit="batch"):
-        hints = description_hints(db, np.arange(i, min(i + conf.batch_size, db.num_descriptions)))
-        cells, s = localizer.retrieve(hints, k)
-        top.append(cells)
-        scores.append(s)
-        fine_xy.append(localizer.refine(hints, cells))
-    top = np.concatenate(top)
+    if hints is None:
+        hints = description_hints(db, np.arange(db.num_descriptions))
+    q = db.num_descriptions
+    top, scores = np.zeros((q, k), np.int64), np.full((q, k), -np.inf, np.float32)
+    fine_xy = np.zeros((q, k, 2))
+    by_count: dict[int, list[int]] = {}  # a batch holds descriptions of as many hints
+    for d, h in enumerate(hints):
+        if h:
+            by_count.setdefault(len(h), []).append(d)
+    batches = [
+        ds[i : i + conf.batch_size]
+        for _, ds in sorted(by_count.items())
+        for i in range(0, len(ds), conf.batch_size)
+    ]
+    for part in tqdm(batches, desc="evaluate", unit="batch"):
+        batch = [hints[d] for d in part]
+        cells, s = localizer.retrieve(batch, k)
+        top[part], scores[part] = cells, s
+        fine_xy[part] = localizer.refine(batch, cells)
     truth_xy = db.desc_pose_w
-    same = db.cell_scene[top] == db.cell_scene[db.desc_cell][:, None]
+    answered = np.array([bool(h) for h in hints])[:, None]
+    same = (db.cell_scene[top] == db.cell_scene[db.desc_cell][:, None]) & answered
     coarse_xy = db.cell_center_w[top]
-    fine_xy = np.concatenate(fine_xy)
     return {
         "truth_xy": truth_xy,
         "truth_cell": db.desc_cell,
         "top_cells": top,
-        "scores": np.concatenate(scores),
+        "scores": scores,
         "same_scene": same,
         "coarse_xy": coarse_xy,
         "fine_xy": fine_xy,
         "coarse_error_m": errors_m(coarse_xy, truth_xy, same),
         "fine_error_m": errors_m(fine_xy, truth_xy, same),
     }
+
+
+def free_phrasing(db: CellDatabase, seed: int) -> tuple[list[list[str] | None], dict]:
+    """Every description rewritten by the held-out generator (``language.phrasing``) and
+    read back by the reader: the hints the models get (None where the reader refused), and
+    the reader's accuracy per hint (class, colour, relation, all three) against the hints
+    as written (a colour left out is right when none is read)."""
+    rng = np.random.default_rng([seed, 2])
+    out: list[list[str] | None] = []
+    right = {"class": 0, "color": 0, "relation": 0, "all": 0}
+    total = refused = 0
+    for template in description_hints(db, np.arange(db.num_descriptions)):
+        truth = [
+            (h.class_name, h.color, h.relation)
+            for sentence in template
+            for h in read_description(sentence).hints
+        ]
+        sentences, truth = held_out(truth, rng)
+        text = " ".join(sentences)
+        total += len(truth)
+        try:
+            reading = read_description(text)
+        except InputError:
+            out.append(None)
+            refused += 1
+            continue
+        out.append(reading.canonical())
+        start = 0
+        for sentence, (cls, color, relation) in zip(sentences, truth):
+            end = start + len(sentence)
+            read = [h for h in reading.hints if start <= h.start < end]
+            start = end + 1
+            if not read:
+                continue
+            h = read[0]
+            hits = (h.class_name == cls, h.color == color, h.relation == relation)
+            for key, hit in zip(("class", "color", "relation"), hits):
+                right[key] += hit
+            right["all"] += all(hits)
+    accuracy = {key: value / max(total, 1) for key, value in right.items()}
+    return out, {"hint_accuracy": accuracy, "hints": total, "refused_descriptions": refused}
 
 
 def ablations(
@@ -157,6 +219,18 @@ def main(
         extra_errors, fine_ablation = ablations(localizer, predictions, conf)
     out.mkdir(parents=True, exist_ok=True)
     arrays = {**predictions, **{f"{k}_error_m": v for k, v in extra_errors.items()}}
+    reader = None
+    if conf.phrasing == "free":
+        free_hints, reader = free_phrasing(localizer.database, conf.seed)
+        free = predict(localizer, conf, free_hints)
+        extra_errors = {
+            "coarse_free": free["coarse_error_m"],
+            "fine_free": free["fine_error_m"],
+            **extra_errors,
+        }
+        arrays.update(
+            coarse_free_error_m=free["coarse_error_m"], fine_free_error_m=free["fine_error_m"]
+        )
     save_npz(out / "predictions.npz", **arrays)
     recall = {
         "coarse": recall_at(predictions["coarse_error_m"], conf.top_k, conf.thresholds_m),
@@ -172,6 +246,8 @@ def main(
         "coarse": str(coarse),
         "fine": None if fine is None else str(fine),
     }
+    if reader is not None:
+        summaries["reader"] = reader
     if fine_ablation is not None:
         summaries["fine_stage"] = fine_ablation
     config_module.save(conf, out / "evaluate_config.json")

@@ -27,6 +27,15 @@ def markdown_report(summaries: dict) -> str:
         f"queries, {summaries['num_cells']} cells\n",
         recall_table(summaries["recall"]),
     ]
+    reader = summaries.get("reader")
+    if reader:
+        a = reader["hint_accuracy"]
+        parts.append(
+            f"\nHeld-out phrasing (`*_free` rows): the reader got {a['all']:.2f} of "
+            f"{reader['hints']} hints fully right (class {a['class']:.2f}, colour "
+            f"{a['color']:.2f}, relation {a['relation']:.2f}); "
+            f"{reader['refused_descriptions']} descriptions refused."
+        )
     fine_stage = summaries.get("fine_stage")
     if fine_stage:
         names = [n for n in ("cell_centre", "matched_mean", "fine") if n in fine_stage]
