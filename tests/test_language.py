@@ -139,6 +139,7 @@ def test_north_east_is_read_as_north_and_said():
         ("hello there, nice weather", "no object recognised.*'hello'"),
         ("x" * 2001, "2001 characters"),
         ("a pole. " * 33, "33 sentences"),
+        ("a pole, " * 40, "40 objects named"),
         (3, "expected text"),
     ],
 )

@@ -121,8 +121,8 @@ def _pointnet_of(checkpoint: Path, extra: dict) -> Path:
 class HintStates:
     """The LSTM text encoder's inputs with the word LSTM already applied: each distinct
     hint's state is computed once and kept (up to ``capacity`` hints, least recently used
-    dropped). Descriptions reuse a few hundred template hints, and
-    the word LSTM is over a third of the text encoder's time on a single query."""
+    dropped). Descriptions reuse a few hundred template hints, and the word LSTM is over a
+    third of the text encoder's time on a single query."""
 
     def __init__(
         self, encoder: LSTMTextEncoder, vocabulary: list[str], device: str, capacity: int = 65536

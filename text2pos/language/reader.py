@@ -37,6 +37,7 @@ from text2pos.language.lexicon import (
 
 MAX_CHARACTERS = 2000
 MAX_SENTENCES = 32
+MAX_HINTS = 32
 COMPASS = ("north", "east", "south", "west")
 OPPOSITE = {"north": "south", "south": "north", "east": "west", "west": "east"}
 EXAMPLE = "There is a grey lamp post to my left and I'm standing on the pavement, facing north."
@@ -373,7 +374,8 @@ def read_description(text: str, heading: str | None = None) -> Reading:
     ``heading``: the way the speaker faces (``north``/``east``/``south``/``west``), for
     "left", "right", "in front" and "behind"; a heading the text gives ("facing north")
     wins. Raises ``InputError`` for a text that is not a string, is empty, longer than
-    ``MAX_CHARACTERS`` or ``MAX_SENTENCES`` sentences, or names no object it recognises
+    ``MAX_CHARACTERS`` or ``MAX_SENTENCES`` sentences, names more than ``MAX_HINTS``
+    objects, or names no object it recognises
     (the message says what was understood and gives an example); unknown words are
     skipped, not refused."""
     if not isinstance(text, str):
@@ -398,6 +400,8 @@ def read_description(text: str, heading: str | None = None) -> Reading:
         found, missed = _read_sentence(m.group(0), m.start(), heading)
         hints += found
         skipped += missed
+    if len(hints) > MAX_HINTS:
+        raise InputError(f"description: {len(hints)} objects named, at most {MAX_HINTS}")
     if not hints:
         understood = f"facing {heading}" if heading else "nothing"
         words = ", ".join(repr(text[a:b]) for a, b in skipped[:8]) or "none"
