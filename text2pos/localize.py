@@ -303,16 +303,19 @@ class Localizer:
 
     def localize(self, text: str, k: int = 10, heading: str | None = None) -> Localization:
         """The k best answers for a description in any English words, best first, with the
-        description as read (``language.reader``): its hints go to the models in the
-        template's words. ``heading`` (north/east/south/west): the way the speaker faces,
-        for "left", "right", "in front" and "behind"."""
+        description as read (``language.reader``). ``heading`` (north/east/south/west):
+        the way the speaker faces, for "left", "right", "in front" and "behind"."""
+        return self.answer(read_description(text, heading), k)
+
+    def answer(self, reading: Reading, k: int = 10) -> Localization:
+        """The k best answers for a description already read: its hints go to the models
+        in the template's words."""
         if (
             isinstance(k, bool)
             or not isinstance(k, int)
             or not 1 <= k <= min(MAX_K, self.num_cells)
         ):
             raise InputError(f"k: {k!r} is not a whole number in 1..{min(MAX_K, self.num_cells)}")
-        reading = read_description(text, heading)
         hints = reading.canonical()
         cells, scores = self.retrieve([hints], k)
         positions = self.refine([hints], cells)

@@ -51,8 +51,9 @@ def scene_objects(
         a, b = cells["object_offsets"][c], cells["object_offsets"][c + 1]
         for j, o in enumerate(cells["object_source"][a:b]):
             idx = int(objects["offsets"][o]) + scene.cell_object_points(c, j)
-            key = (int(o), hashlib.blake2b(idx.tobytes(), digest_size=16).digest())
-            if not share:
+            if share:
+                key = (int(o), hashlib.blake2b(idx.tobytes(), digest_size=16).digest())
+            else:
                 key = (c, j)
             xyz = objects["xyz"][idx].astype(np.float64)
             rgb = objects["rgb"][idx].astype(np.float32) / 255.0

@@ -185,11 +185,11 @@ def create_app(localizer: Localizer, data: Path, max_points: int = 60_000) -> Fa
 
     @app.post("/localize", response_model=LocalizeResponse)
     async def localize(request: LocalizeRequest) -> LocalizeResponse:
-        read_description(request.text, request.heading)  # refuse before queueing
+        reading = read_description(request.text, request.heading)  # refused before queueing
         if request.k > localizer.num_cells:
             raise InputError(f"k: {request.k} is more than the {localizer.num_cells} cells")
         result = await asyncio.get_running_loop().run_in_executor(
-            worker, localizer.localize, request.text, request.k, request.heading
+            worker, localizer.answer, reading, request.k
         )
         out = []
         for a in result:
@@ -205,12 +205,12 @@ def create_app(localizer: Localizer, data: Path, max_points: int = 60_000) -> Fa
                     box=[float(v) for v in box],
                 )
             )
-        reading = result.to_dict()
+        read = result.to_dict()
         return LocalizeResponse(
-            hints=[HintOut(**h) for h in reading["hints"]],
-            heading=reading["heading"],
-            skipped=[SkippedOut(**w) for w in reading["skipped"]],
-            warnings=reading["warnings"],
+            hints=[HintOut(**h) for h in read["hints"]],
+            heading=read["heading"],
+            skipped=[SkippedOut(**w) for w in read["skipped"]],
+            warnings=read["warnings"],
             answers=out,
         )
 
