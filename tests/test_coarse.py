@@ -1,3 +1,5 @@
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -196,3 +198,34 @@ def test_torchrun_two_processes(tiny_data, tiny_pointnet, tmp_path):
     assert metrics["world_size"] == 2 and metrics["ranks_identical"]
     losses = [h["loss"] for h in metrics["history"]]
     assert losses[-1] < losses[0]
+
+
+def test_hint_subsets_for_fewer_hints():
+    from text2pos.training.augment import hint_subset
+
+    rng = np.random.default_rng(0)
+    counts = set()
+    for _ in range(50):
+        keep = hint_subset(rng, 4, 6, 2)
+        assert keep.shape[0] == 4 and 2 <= keep.shape[1] <= 6
+        assert all(len(set(row)) == len(row) and set(row) <= set(range(6)) for row in keep)
+        counts.add(keep.shape[1])
+    assert counts == {2, 3, 4, 5, 6}
+
+
+def test_training_and_evaluation_with_fewer_hints(tiny_data, tiny_pointnet, tmp_path):
+    """Coarse and fine train on batches of 2 to 6 hints; evaluation reads 3 of them."""
+    from text2pos.evaluation import evaluate
+    from text2pos.training import fine
+
+    run = tmp_path / "run"
+    few = {"epochs": 1, "min_hints": 2}
+    coarse_path = coarse.main(
+        config.replace(config.COARSE_PRESETS["paper"], **few), tiny_data, tiny_pointnet, run
+    )
+    fine_path = fine.main(
+        config.replace(config.FINE_PRESETS["paper"], **few), tiny_data, tiny_pointnet, run
+    )
+    conf = config.replace(config.EvaluateConfig(), num_hints=3, num_examples=1)
+    summaries = evaluate.main(conf, tiny_data, coarse_path, fine_path, "val", tmp_path / "eval")
+    assert "fine" in json.loads(summaries.read_text())["recall"]

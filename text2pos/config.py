@@ -267,6 +267,9 @@ class CoarseConfig:
     batch_size: int = 64
     lr: float = 1e-3
     augment: bool = True  # hint shuffling, cell flips with direction words, instance rotation
+    # People give 2 to 8 hints: > 0 trains each batch on a random number of hints from this
+    # to all of a description's, a random subset of them (0: always all).
+    min_hints: int = 0
     seed: int = 0
     device: str = "cpu"
 
@@ -311,6 +314,7 @@ class FineConfig:
     batch_size: int = 32
     lr: float = 3e-4
     augment: bool = True  # instance rotation (the paper uses no description augmentation here)
+    min_hints: int = 0  # as in CoarseConfig
     seed: int = 0
     device: str = "cpu"
 
@@ -332,6 +336,7 @@ class EvaluateConfig:
     fine_thresholds_m: tuple[float, ...] = (2.0, 5.0, 10.0)  # the fine-stage ablation
     ablations: bool = False  # oracle and random variants, fine-stage ablation
     phrasing: str = "template"  # template | free (also every description held-out rewritten)
+    num_hints: int = 0  # > 0: only the first num_hints hints of each description (0: all)
     num_examples: int = 3  # successes and as many failures in the top-3 figure
     batch_size: int = 512
     seed: int = 0

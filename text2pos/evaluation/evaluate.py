@@ -64,6 +64,8 @@ def predict(
     k = min(max(conf.top_k), db.num_cells)
     if hints is None:
         hints = description_hints(db, np.arange(db.num_descriptions))
+    if conf.num_hints:
+        hints = [h[: conf.num_hints] if h else h for h in hints]
     q = db.num_descriptions
     top, scores = np.zeros((q, k), np.int64), np.full((q, k), -np.inf, np.float32)
     fine_xy = np.zeros((q, k, 2))

@@ -58,6 +58,14 @@ def augment_hints(hints: list[list[str]], aug: Augmentation) -> list[list[str]]:
     return out
 
 
+def hint_subset(rng: np.random.Generator, b: int, h: int, low: int) -> np.ndarray:
+    """For B descriptions of H hints, which hints each keeps (B, n): a random number n of
+    them from ``low`` to H, the same for the whole batch (a batch holds as many hints per
+    description), each description its own random subset."""
+    n = int(rng.integers(min(low, h), h + 1))
+    return np.stack([rng.permutation(h)[:n] for _ in range(b)]).reshape(b, n)
+
+
 def flip_centers(batch: dict[str, torch.Tensor], aug: Augmentation) -> dict[str, torch.Tensor]:
     """The cell batch with its instance centres mirrored like the hints (cell frame)."""
     center = batch["center"].clone()

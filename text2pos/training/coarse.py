@@ -109,6 +109,9 @@ def main(conf: CoarseConfig, data: Path, pointnet: Path, out: Path) -> Path:
             cell_inputs = augment.flip_centers(cell_batch(train, cells, aug.rotation), aug)
         else:
             cell_inputs = cell_batch(train, cells)
+        if conf.min_hints:
+            keep = augment.hint_subset(rng, len(hints), len(hints[0]), conf.min_hints)
+            hints = [[row[j] for j in picked] for row, picked in zip(hints, keep)]
         loss = batch_loss(
             model,
             trained,

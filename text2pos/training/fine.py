@@ -27,7 +27,7 @@ from text2pos.inputs.database import (
 from text2pos.inputs.text import TextInputs
 from text2pos.metrics import match_precision_recall
 from text2pos.models.fine import FineModel
-from text2pos.training import distributed
+from text2pos.training import augment, distributed
 from text2pos.training.loop import (
     fit,
     optimizer_step,
@@ -131,6 +131,13 @@ def main(conf: FineConfig, data: Path, pointnet: Path, out: Path) -> Path:
         rows, matches, pose = fine_samples(train, d, conf.model.max_instances, rng)
         rotation = rng.integers(rotations, size=len(d)) if conf.augment else None
         hints = description_hints(train, d)
+        offsets = torch.from_numpy(train.desc_best_offset_center[d])
+        if conf.min_hints:
+            keep = augment.hint_subset(rng, len(d), len(hints[0]), conf.min_hints)
+            hints = [[row[j] for j in picked] for row, picked in zip(hints, keep)]
+            index = torch.from_numpy(keep)
+            matches = torch.gather(matches, 1, index)
+            offsets = torch.gather(offsets, 1, index[..., None].expand(-1, -1, 2))
         loss = batch_loss(
             model,
             trained,
@@ -138,7 +145,7 @@ def main(conf: FineConfig, data: Path, pointnet: Path, out: Path) -> Path:
             to_device(object_batch(train, rows, rotation), conf.device),
             matches.to(conf.device),
             pose.to(conf.device),
-            torch.from_numpy(train.desc_best_offset_center[d]).to(conf.device),
+            offsets.to(conf.device),
         )
         return optimizer_step(optimizer, loss)
 
