@@ -148,13 +148,11 @@ def _load_localizer(args: argparse.Namespace):
 def _localize(args: argparse.Namespace) -> None:
     from text2pos.language.reader import read_description
 
-    read_description(args.text, args.heading)  # fail on a bad description before loading
-    localizer = _load_localizer(args)
-    result = localizer.localize(args.text, k=args.k, heading=args.heading)
+    reading = read_description(args.text, args.heading)  # refused before anything loads
+    result = _load_localizer(args).answer(reading, k=args.k)
     if args.json:
         print(json.dumps(result.to_dict(), indent=2))
         return
-    reading = result.reading
     print("Read as:" + (f" (facing {reading.heading})" if reading.heading else ""))
     for h in reading.hints:
         relation = h.relation or "no direction"

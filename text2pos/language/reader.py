@@ -122,8 +122,12 @@ _UNIT = r"(?P<unit>m|meters?|metres?|yards?|yd|ft|feet|foot|steps?)"
 _DISTANCE = re.compile(
     rf"\b(?:(?P<value>\d+(?:\.\d+)?)\s*|(?P<word>{_NUMBER_WORD})\s+){_UNIT}\b", re.IGNORECASE
 )
-_UNIT_M = {"m": 1.0, "meter": 1.0, "metre": 1.0, "yard": 0.9144, "yd": 0.9144, "ft": 0.3048}
-_UNIT_M.update({"feet": 0.3048, "foot": 0.3048, "step": 0.75})
+_UNIT_M = {
+    **dict.fromkeys(("m", "meter", "meters", "metre", "metres"), 1.0),
+    **dict.fromkeys(("yard", "yards", "yd"), 0.9144),
+    **dict.fromkeys(("ft", "feet", "foot"), 0.3048),
+    **dict.fromkeys(("step", "steps"), 0.75),
+}
 _CLAUSE = re.compile(r",|;|:|\band\b|\bbut\b|\bwhile\b|\bwhereas\b|\bwith\b", re.IGNORECASE)
 _SENTENCE = re.compile(r"[^.!?\n]+")
 # Words that carry no object, relation or distance: not reported as skipped.
@@ -363,9 +367,7 @@ def _gap(cue: _Cue, mention: re.Match) -> int:
 def _metres(value: str, unit: str) -> float:
     value = value.lower()
     number = float(value) if value[0].isdigit() else float(_NUMBER_WORDS[value])
-    unit = unit.lower()
-    unit = unit[:-1] if unit.endswith("s") and unit not in ("s",) else unit
-    return round(number * _UNIT_M.get(unit, 1.0), 2)
+    return round(number * _UNIT_M[unit.lower()], 2)
 
 
 def read_description(text: str, heading: str | None = None) -> Reading:
