@@ -67,6 +67,29 @@ def read(text, heading=None):
         ("a white building to my west", [("building", "bright-gray", "east")]),
         ("a black box to my west", [("box", "black", "east")]),
         ("a tall beige house to my west", [("building", "beige", "east")]),
+        ("a charcoal-grey pole to my west", [("pole", "dark-gray", "east")]),
+        ("a grey-coloured pole to my west", [("pole", "gray", "east")]),
+        ("a whitish pole to my west", [("pole", "bright-gray", "east")]),
+        ("a jet-black pole to my west", [("pole", "black", "east")]),
+        ("a mid-grey pole to my west", [("pole", "gray", "east")]),
+        # compounds: the colour reaches over other words to the class name, the last name heads
+        ("a grey apartment building to my west", [("building", "gray", "east")]),
+        ("a green chain-link fence to my west", [("fence", "green", "east")]),
+        ("a dark green row of trees to my west", [("vegetation", "dark-green", "east")]),
+        ("a no-parking sign to my west", [("traffic sign", None, "east")]),
+        ("a grey office tower to my west", [("building", "gray", "east")]),
+        ("a snack machine to my west", [("vending machine", None, "east")]),
+        # directions from the speaker without "of me", and other ways to say "me"
+        ("To the east there is a bin.", [("trash bin", None, "west")]),
+        ("Towards the north I notice a pole.", [("pole", None, "south")]),
+        ("A bin is east of where I am standing.", [("trash bin", None, "west")]),
+        ("A bin sits just south of my position.", [("trash bin", None, "north")]),
+        ("I am to the east of a bin.", [("trash bin", None, "east")]),
+        # what is seen while facing a way lies that way
+        ("Looking east, I see a bin right next to me.", [("trash bin", None, "west")]),
+        ("Facing north I can see a pole.", [("pole", None, "south")]),
+        # on-top before a noun phrase with modifiers
+        ("I am standing at a retaining wall.", [("wall", None, "on-top")]),
     ],
 )
 def test_reader_rules(text, expected):
@@ -181,9 +204,68 @@ def test_held_out_phrasings_are_seeded_and_one_sentence_per_hint():
     a = held_out(hints, np.random.default_rng(3))
     b = held_out(hints, np.random.default_rng(3))
     assert a == b
-    sentences, written = a
-    assert len(sentences) == 3 and all(s.endswith(".") for s in sentences)
-    assert [w[0] for w in written] == ["lamp", "sidewalk", "vegetation"]
-    assert written[1][1] is None  # no colour to say
-    texts = {" ".join(held_out(hints, np.random.default_rng(s))[0]) for s in range(20)}
+    assert len(a.sentences) == 3 and all(s.endswith(".") for s in a.sentences)
+    assert [w[0] for w in a.written] == ["lamp", "sidewalk", "vegetation"]
+    assert a.hints == [[w] for w in a.written]  # one sentence per hint
+    assert a.written[1][1] is None  # no colour to say
+    texts = {held_out(hints, np.random.default_rng(s)).text for s in range(20)}
     assert len(texts) > 10  # many phrasings
+
+
+def test_body_directions_without_my():
+    assert read("On the left is a bin.", "north") == [("trash bin", None, "east")]
+    assert read("A bin is in front.", "north") == [("trash bin", None, "south")]
+    assert read("A bin is on the right hand side.", "east") == [("trash bin", None, "north")]
+
+
+def test_training_phrasings_are_their_own_and_read_back():
+    """The training generator is seeded, shares no frame with the held-out one, writes
+    groups, headings and body directions, and the reader (tuned on it) reads it back."""
+    import numpy as np
+
+    from text2pos.language import phrasing
+
+    def frames(prefix):
+        return {
+            f
+            for name, value in vars(phrasing).items()
+            if name.startswith(prefix) and isinstance(value, tuple)
+            for f in value
+            if "{" in f
+        }
+
+    training, held_out = frames("_TRAINING"), frames("_") - frames("_TRAINING")
+    assert training and held_out and not training & held_out
+    assert phrasing._TRAINING_NAMES is not phrasing._NAMES
+    rng = np.random.default_rng(0)
+    right = {"all": 0, "hints": 0}
+    grouped = headed = 0
+    for _ in range(300):
+        hints = [
+            (str(rng.choice(CLASS_NAMES[1:])), str(rng.choice(COLOR_NAMES)), str(relation))
+            for relation in rng.choice(["north", "east", "south", "west", "on-top"], 4)
+        ]
+        a = phrasing.training(hints, np.random.default_rng(len(right) + _))
+        assert a == phrasing.training(hints, np.random.default_rng(len(right) + _))
+        assert [h[0] for h in a.written] == [h[0] for h in hints]
+        grouped += any(len(h) > 1 for h in a.hints)
+        headed += a.heading is not None
+        reading = read_description(a.text)
+        counts = phrasing.reader_accuracy(a, reading)
+        right["all"] += counts["all"]
+        right["hints"] += counts["hints"]
+    assert grouped > 20 and headed > 50
+    assert right["all"] / right["hints"] > 0.99
+    one_per_hint = phrasing.training(hints, rng, group_share=0.0, heading_share=0.0)
+    assert one_per_hint.hints == [[w] for w in one_per_hint.written]
+
+
+def test_reader_accuracy_counts_hints_not_read_as_wrong():
+    from text2pos.language.phrasing import Phrased, reader_accuracy
+
+    phrased = Phrased(
+        ["There's a bin to my north.", "Blah."],
+        [[("trash bin", None, "south")], [("pole", None, "west")]],
+    )
+    counts = reader_accuracy(phrased, read_description(phrased.text))
+    assert counts == {"class": 1, "color": 1, "relation": 1, "all": 1, "hints": 2}

@@ -34,7 +34,7 @@ from text2pos.evaluation import plots
 from text2pos.evaluation.report import markdown_report
 from text2pos.inputs.database import CellDatabase, description_hints, hint_positions
 from text2pos.io import save_npz, write_json, write_text
-from text2pos.language.phrasing import held_out
+from text2pos.language.phrasing import held_out, reader_accuracy
 from text2pos.language.reader import read_description
 from text2pos.localize import Localizer
 from text2pos.metrics import eps_key, errors_m, match_precision_recall, recall_at
@@ -107,36 +107,26 @@ def free_phrasing(db: CellDatabase, seed: int) -> tuple[list[list[str] | None], 
     as written (a colour left out is right when none is read)."""
     rng = np.random.default_rng([seed, 2])
     out: list[list[str] | None] = []
-    right = {"class": 0, "color": 0, "relation": 0, "all": 0}
-    total = refused = 0
+    right = {"class": 0, "color": 0, "relation": 0, "all": 0, "hints": 0}
+    refused = 0
     for template in description_hints(db, np.arange(db.num_descriptions)):
         truth = [
             (h.class_name, h.color, h.relation)
             for sentence in template
             for h in read_description(sentence).hints
         ]
-        sentences, truth = held_out(truth, rng)
-        text = " ".join(sentences)
-        total += len(truth)
+        phrased = held_out(truth, rng)
         try:
-            reading = read_description(text)
+            reading = read_description(phrased.text)
         except InputError:
             out.append(None)
             refused += 1
+            right["hints"] += len(truth)
             continue
         out.append(reading.canonical())
-        start = 0
-        for sentence, (cls, color, relation) in zip(sentences, truth):
-            end = start + len(sentence)
-            read = [h for h in reading.hints if start <= h.start < end]
-            start = end + 1
-            if not read:
-                continue
-            h = read[0]
-            hits = (h.class_name == cls, h.color == color, h.relation == relation)
-            for key, hit in zip(("class", "color", "relation"), hits):
-                right[key] += hit
-            right["all"] += all(hits)
+        for key, value in reader_accuracy(phrased, reading).items():
+            right[key] += value
+    total = right.pop("hints")
     accuracy = {key: value / max(total, 1) for key, value in right.items()}
     return out, {"hint_accuracy": accuracy, "hints": total, "refused_descriptions": refused}
 

@@ -7,6 +7,8 @@ other colour word through its RGB value and the nearest colour centre.
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 from text2pos.labels import CLASS_NAMES, COLOR_CENTERS_RGB, COLOR_NAMES
@@ -32,6 +34,8 @@ CLASS_WORDS: dict[str, tuple[str, ...]] = {
         "hotel",
         "school",
         "residential building",
+        "apartment building",
+        "office building",
         "home",
     ),
     "pole": (
@@ -98,6 +102,7 @@ CLASS_WORDS: dict[str, tuple[str, ...]] = {
         "ticket machine",
         "parking meter",
         "drinks machine",
+        "machine",
         "kiosk",
     ),
     "box": (
@@ -182,6 +187,11 @@ CLASS_WORDS: dict[str, tuple[str, ...]] = {
         "grass verge",
         "patch of grass",
         "green space",
+        "green area",
+        "grassy area",
+        "grass area",
+        "grassy patch",
+        "grass strip",
         "park",
     ),
 }
@@ -199,6 +209,7 @@ COLOR_RGB: dict[str, tuple[float, float, float]] = {
     **{name: _OWN[name] for name in COLOR_NAMES},
     "gray": _OWN["gray"],
     "white": (240, 240, 236),
+    "whitish": (232, 232, 226),
     "silver": (196, 198, 194),
     "offwhite": (228, 226, 214),
     "cream": (232, 224, 196),
@@ -234,6 +245,13 @@ _MODIFIERS = {
     "dark": "dark",
     "deep": "dark",
     "very dark": "dark",
+    "very light": "light",
+    "very pale": "light",
+    "medium": "",
+    "mid": "",
+    "jet": "dark",
+    "pitch": "dark",
+    "charcoal": "dark",
 }
 MODIFIER_WORDS: tuple[str, ...] = tuple(sorted(_MODIFIERS, key=len, reverse=True))
 
@@ -241,6 +259,7 @@ MODIFIER_WORDS: tuple[str, ...] = tuple(sorted(_MODIFIERS, key=len, reverse=True
 def normalize_color_word(word: str) -> str:
     """British and -ish spellings to the base word: ``greyish`` -> ``gray``."""
     word = word.lower().replace("grey", "gray").replace("colour", "color")
+    word = re.sub(r"[\s-]+colored$", "", word)  # "grey-coloured" -> "gray"
     if word.endswith("ish") and word[:-3] in COLOR_RGB:
         word = word[:-3]
     elif word.endswith("ish") and word[:-4] in COLOR_RGB:  # "greenish" -> "green"
@@ -258,6 +277,8 @@ def color_of(modifier: str | None, words: list[str]) -> str:
     ...) and one or two colour words (``["gray", "green"]`` for "grey-green")."""
     words = [normalize_color_word(w) for w in words]
     shade = _MODIFIERS.get(modifier) if modifier else None
+    if len(words) == 2 and shade is None and words[0] in _MODIFIERS:  # "charcoal-grey"
+        shade, words = _MODIFIERS[words[0]], words[1:]
     if len(words) == 2 and set(words) == {"gray", "green"}:
         return "gray-green"
     if len(words) == 1 and words[0] in COLOR_NAMES and shade is None:

@@ -49,21 +49,37 @@ _COLOR_WORD = (
     + "|".join(
         re.escape(w) for w in sorted({*COLOR_RGB, "grey", "off-white"}, key=len, reverse=True)
     )
-    + r")(?:ish)?"
+    + r")(?:ish)?(?:[\s-]+colou?red)?"
 )
 _MODIFIER = "|".join(re.escape(m) for m in MODIFIER_WORDS)
 _ADJECTIVE = "|".join(sorted(ADJECTIVES, key=len, reverse=True))
-# [modifier] colour [(-| |and) colour], then up to two adjectives, then the class name;
+# Words that end a noun phrase: between a colour and its class name there is none of them.
+_NOT_MODIFIER = (
+    r"(?:a|an|the|and|or|but|of|to|is|are|was|were|be|on|at|in|by|near|next|beside|behind"
+    r"|between|from|with|my|me|our|us|i|it|its|there|here|this|that|north|south|east|west"
+    r"|left|right|front|back|ahead|of|which|where|while|than|then|just|some|two|three|few)"
+)
+# "a row of", "a patch of": a mention's class is the name after them.
+_QUANTITY = r"(?:row|line|set|group|pair|clump|cluster|bunch|stand|patch|strip|stretch|lots?)\s+of"
+_NOUN_PHRASE_START = re.compile(
+    rf"(?:(?:the|a|an|some|this|that)\s*)?(?:(?:{_QUANTITY}|(?!{_NOT_MODIFIER}\b)[a-z][a-z'-]*)\s*){{0,2}}"
+)
+# [modifier] colour [(-| |and) colour], then up to two words of a compound ("grey
+# apartment building", "green wire fence") or up to two adjectives, then the class name;
 # lazily, so that a name that starts with such a word ("light pole", "small pole") wins.
 _MENTION = re.compile(
     rf"(?:\b(?P<modifier>{_MODIFIER})[\s-]+)??"
-    rf"(?:\b(?P<color1>{_COLOR_WORD})(?:(?:\s*-\s*|\s+|\s+and\s+)(?P<color2>{_COLOR_WORD}))?\s+)??"
+    rf"(?:\b(?P<color1>{_COLOR_WORD})(?:(?:\s*-\s*|\s+|\s+and\s+)(?P<color2>{_COLOR_WORD}))?\s+"
+    rf"(?:(?:(?!{_NOT_MODIFIER}\b)[a-z][a-z'-]*|{_QUANTITY})\s+){{0,2}}?)??"
     rf"(?:(?:{_ADJECTIVE})\s+){{0,2}}?"
     rf"\b(?P<name>{_CLASS})\b",
     re.IGNORECASE,
 )
 _DIR = r"((?:north|south|east|west)(?:ern)?(?:[\s-]?(?:north|south|east|west)(?:ern)?)?)"
-_SELF = r"(?:me|us|the\s+pose|my\s+position|the\s+position|here)"
+_SELF = (
+    r"(?:me|us|the\s+pose|(?:my|our|the)\s+(?:position|location|spot|place)|here"
+    r"|where\s+(?:i|we)(?:\s*'\s*m|\s*'\s*re|\s+am|\s+are)?(?:\s+(?:standing|stand|stood|am))?)"
+)
 # (kind, pattern); kinds: ego (the object lies in that compass direction from the speaker),
 # compass (the position lies in that direction from the object), body (a direction of the
 # speaker's body), on-top, none.
@@ -76,12 +92,16 @@ _CUES: list[tuple[str, re.Pattern]] = [
         ("body", r"\b(?:to|on|at)\s+(?:my|our)\s+(left|right)(?:[\s-]+hand)?(?:\s+side)?\b"),
         ("body", rf"\b(left|right)\s+of\s+{_SELF}\b"),
         ("body", rf"\b(?:in\s+)?(front)\s+of\s+{_SELF}\b"),
+        ("body", r"\b(?:on|to)\s+the\s+(left|right)(?:[\s-]+hand)?(?:\s+side)?\b(?!\s+of\b)"),
+        ("body", r"\bin\s+(front)\b(?!\s+of\b)"),
         ("body", rf"\b(behind)\s+{_SELF}\b"),
         ("body", r"\b(ahead)\b"),
         ("body", r"\b(?:at|to)\s+(?:my|our)\s+(back)\b"),
         ("on-top", r"\bon[\s-]top\s+of\b"),
         ("compass", rf"\b(?:on\s+the\s+)?{_DIR}(?:\s+side)?\s+(?:of|from)\b"),
         ("compass", rf"\bto\s+the\s+{_DIR}\s+of\b"),
+        # "to the east there is a bin", "towards the north": seen from the speaker.
+        ("ego", rf"\b(?:to|towards?)\s+the\s+{_DIR}\b(?!\s+(?:of|from)\b)"),
         (
             "none",
             r"\b(?:next\s+to|near(?:by)?|beside|besides|by|close\s+(?:to|by)|around|between"
@@ -97,6 +117,12 @@ _HEADING = re.compile(
     r"driving|moving)\s+(?:towards?\s+)?(?:the\s+)?(north|south|east|west)(?:wards?)?\b",
     re.IGNORECASE,
 )
+# A heading and a verb of seeing in one sentence: what is seen lies ahead.
+_LOOKING = re.compile(
+    r"\b(?:facing|looking|turned|turning)\s+(?:towards?\s+)?(?:the\s+)?(north|south|east|west)",
+    re.IGNORECASE,
+)
+_PERCEPTION = re.compile(r"\b(?:see|sees|saw|seeing|notice|spot|spy|view|observe)\b", re.I)
 _NUMBER_WORDS = {
     "a": 1,
     "one": 1,
@@ -223,6 +249,30 @@ class _Cue:
     word: str | None  # the direction word (compass or body), if any
 
 
+@dataclass
+class _Mention:
+    start: int
+    end: int
+    name: str  # the class name as written
+    colors: list[str]
+    modifier: str | None
+
+
+def _mentions(sentence: str) -> list[_Mention]:
+    """The object mentions of a sentence; a name right before another ("office tower",
+    "no-parking sign") is a compound whose last name is the head."""
+    out: list[_Mention] = []
+    for m in _MENTION.finditer(sentence):
+        colors = [g for g in (m.group("color1"), m.group("color2")) if g]
+        modifier = m.group("modifier").lower() if m.group("modifier") else None
+        mention = _Mention(m.start(), m.end(), m.group("name"), colors, modifier)
+        if out and not colors and re.fullmatch(r"[\s-]?", sentence[out[-1].end : m.start()]):
+            head = out.pop()
+            mention = _Mention(head.start, m.end(), m.group("name"), head.colors, head.modifier)
+        out.append(mention)
+    return out
+
+
 def _cues(sentence: str, taken: list[tuple[int, int]]) -> list[_Cue]:
     """Relation cues of a sentence, the more specific first claiming their characters."""
     claimed = list(taken)
@@ -273,9 +323,12 @@ def _clauses(sentence: str) -> list[tuple[int, int]]:
 def _read_sentence(
     sentence: str, offset: int, heading: str | None
 ) -> tuple[list[Hint], list[tuple[int, int]]]:
-    mentions = list(_MENTION.finditer(sentence))
-    used = [(m.start(), m.end()) for m in mentions]
+    mentions = _mentions(sentence)
+    used = [(m.start, m.end) for m in mentions]
     heading_spans = [(m.start(), m.end()) for m in _HEADING.finditer(sentence)]
+    looking = None
+    if _PERCEPTION.search(sentence):
+        looking = next((m.group(1).lower() for m in _LOOKING.finditer(sentence)), None)
     cues = _cues(sentence, used + heading_spans)
     # A place word ("on", "at", "in") counts only right before a mention ("on the pavement").
     cues = [
@@ -299,16 +352,16 @@ def _read_sentence(
         cue_in.setdefault(clause_of(cue.start), []).append(cue)
     hints = []
     for i, m in enumerate(mentions):
-        c = clause_of(m.start())
+        c = clause_of(m.start)
         # A cue about an object ("west of", "next to", "on") governs the mention it
         # stands right before; one about the speaker ("to my east") its whole clause.
-        previous_end = mentions[i - 1].end() if i else 0
+        previous_end = mentions[i - 1].end if i else 0
         own = [
             q
             for q in cue_in.get(c, [])
             if q.kind in ("compass", "none", "on-top")
             and previous_end <= q.start
-            and q.end <= m.start()
+            and q.end <= m.start
         ]
         speaker = [q for q in cue_in.get(c, []) if q.kind in ("ego", "body")]
         if own:
@@ -321,17 +374,18 @@ def _read_sentence(
             options = cue_in[min(later)] if later else cue_in[max(earlier)] if earlier else []
             cue = min(options, key=lambda q: _gap(q, m), default=None)
         relation, warning = _relation(cue, heading)
+        if relation is None and looking and (cue is None or cue.kind == "none"):
+            # "Looking east, I see a bin (right next to me)": the bin lies east.
+            relation, warning = OPPOSITE[looking], None
         near = [d for d in distances if clause_of(d[0]) == c]
-        distance = min(near, key=lambda d: abs(d[0] - m.start()))[2] if near else None
-        colors = [g for g in (m.group("color1"), m.group("color2")) if g]
-        modifier = m.group("modifier").lower() if m.group("modifier") else None
-        color = color_of(modifier, colors) if colors else None
+        distance = min(near, key=lambda d: abs(d[0] - m.start))[2] if near else None
+        color = color_of(m.modifier, m.colors) if m.colors else None
         hints.append(
             Hint(
-                start=offset + m.start(),
-                end=offset + m.end(),
-                text=m.group(0),
-                class_name=_PHRASES[m.group("name").lower()],
+                start=offset + m.start,
+                end=offset + m.end,
+                text=sentence[m.start : m.end],
+                class_name=_PHRASES[m.name.lower()],
                 color=color,
                 relation=relation,
                 distance_m=distance,
@@ -349,19 +403,20 @@ def _read_sentence(
     return hints, skipped
 
 
-def _before_mention(sentence: str, cue: _Cue, mentions: list[re.Match]) -> bool:
-    """Whether only articles and quantity words stand between ``cue`` and a mention."""
+def _before_mention(sentence: str, cue: _Cue, mentions: list[_Mention]) -> bool:
+    """Whether only an article and up to two words of the mention's noun phrase ("at a
+    retaining wall") stand between ``cue`` and a mention."""
     for m in mentions:
-        between = sentence[cue.end : m.start()].strip().lower()
-        if m.start() >= cue.end and re.fullmatch(r"(?:(?:the|a|an|some|this|that)\s*)?", between):
+        between = sentence[cue.end : m.start].strip().lower()
+        if m.start >= cue.end and _NOUN_PHRASE_START.fullmatch(between):
             return True
     return False
 
 
-def _gap(cue: _Cue, mention: re.Match) -> int:
-    if cue.end <= mention.start():
-        return mention.start() - cue.end
-    return max(cue.start - mention.end(), 0)
+def _gap(cue: _Cue, mention: _Mention) -> int:
+    if cue.end <= mention.start:
+        return mention.start - cue.end
+    return max(cue.start - mention.end, 0)
 
 
 def _metres(value: str, unit: str) -> float:
