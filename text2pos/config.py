@@ -270,8 +270,16 @@ class CoarseConfig:
     # People give 2 to 8 hints: > 0 trains each batch on a random number of hints from this
     # to all of a description's, a random subset of them (0: always all).
     min_hints: int = 0
+    # Share of each batch's descriptions rewritten in a person's words by the training
+    # phrasing generator (``language.phrasing.training``, one sentence per hint), for
+    # models that read raw sentences (0: the template only).
+    phrasing_share: float = 0.0
     seed: int = 0
     device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.phrasing_share <= 1.0:
+            raise ConfigError(f"phrasing_share: {self.phrasing_share} is not in [0, 1]")
 
 
 COARSE_PRESETS: dict[str, CoarseConfig] = {
@@ -315,8 +323,13 @@ class FineConfig:
     lr: float = 3e-4
     augment: bool = True  # instance rotation (the paper uses no description augmentation here)
     min_hints: int = 0  # as in CoarseConfig
+    phrasing_share: float = 0.0  # as in CoarseConfig
     seed: int = 0
     device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.phrasing_share <= 1.0:
+            raise ConfigError(f"phrasing_share: {self.phrasing_share} is not in [0, 1]")
 
 
 FINE_PRESETS: dict[str, FineConfig] = {

@@ -34,7 +34,7 @@ from text2pos.evaluation import plots
 from text2pos.evaluation.report import markdown_report
 from text2pos.inputs.database import CellDatabase, description_hints, hint_positions
 from text2pos.io import save_npz, write_json, write_text
-from text2pos.language.phrasing import held_out, reader_accuracy
+from text2pos.language.phrasing import Phrased, held_out, reader_accuracy
 from text2pos.language.reader import read_description
 from text2pos.localize import Localizer
 from text2pos.metrics import eps_key, errors_m, match_precision_recall, recall_at
@@ -100,28 +100,35 @@ def predict(
     }
 
 
-def free_phrasing(db: CellDatabase, seed: int) -> tuple[list[list[str] | None], dict]:
-    """Every description rewritten by the held-out generator (``language.phrasing``) and
-    read back by the reader: the hints the models get (None where the reader refused), and
-    the reader's accuracy per hint (class, colour, relation, all three) against the hints
-    as written (a colour left out is right when none is read)."""
+def held_out_phrasings(db: CellDatabase, seed: int) -> list[Phrased]:
+    """Every description of the database rewritten by the held-out generator (seeded)."""
     rng = np.random.default_rng([seed, 2])
-    out: list[list[str] | None] = []
-    right = {"class": 0, "color": 0, "relation": 0, "all": 0, "hints": 0}
-    refused = 0
+    out = []
     for template in description_hints(db, np.arange(db.num_descriptions)):
         truth = [
             (h.class_name, h.color, h.relation)
             for sentence in template
             for h in read_description(sentence).hints
         ]
-        phrased = held_out(truth, rng)
+        out.append(held_out(truth, rng))
+    return out
+
+
+def free_phrasing(db: CellDatabase, seed: int) -> tuple[list[list[str] | None], dict]:
+    """Every description rewritten by the held-out generator (``language.phrasing``) and
+    read back by the reader: the hints the models get (None where the reader refused), and
+    the reader's accuracy per hint (class, colour, relation, all three) against the hints
+    as written (a colour left out is right when none is read)."""
+    out: list[list[str] | None] = []
+    right = {"class": 0, "color": 0, "relation": 0, "all": 0, "hints": 0}
+    refused = 0
+    for phrased in held_out_phrasings(db, seed):
         try:
             reading = read_description(phrased.text)
         except InputError:
             out.append(None)
             refused += 1
-            right["hints"] += len(truth)
+            right["hints"] += len(phrased.written)
             continue
         out.append(reading.canonical())
         for key, value in reader_accuracy(phrased, reading).items():

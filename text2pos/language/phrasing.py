@@ -320,6 +320,17 @@ def training(
     return Phrased(sentences, said, heading)
 
 
+def training_words() -> list[str]:
+    """Every frame, name and colour word of the training generator (its vocabulary)."""
+    words = [*_COMPASS, *_TRAINING_BODY_TURN]
+    for name, value in globals().items():
+        if name.startswith("_TRAINING_") and isinstance(value, tuple):
+            words += value
+        elif name.startswith("_TRAINING_") and isinstance(value, dict):
+            words += [w for ws in value.values() if isinstance(ws, tuple) for w in ws]
+    return sorted({w for w in words if isinstance(w, str)})
+
+
 def reader_accuracy(phrased: Phrased, reading: Reading) -> dict[str, int]:
     """How many of the hints ``phrased`` says the reading got right: its class, colour,
     relation, all three (counts, with ``hints`` the number said). A reading's hints are

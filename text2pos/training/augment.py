@@ -1,6 +1,7 @@
 """The paper's training augmentations: hint shuffling, horizontal and vertical cell flips
 that swap east/west or north/south in the hints too, and instance rotation (a random one of
-the cached rotations of the PointNet++ features)."""
+the cached rotations of the PointNet++ features); and ours: a random subset of the hints,
+and hints rewritten in a person's words by the training phrasing generator."""
 
 from __future__ import annotations
 
@@ -9,6 +10,9 @@ from typing import NamedTuple
 
 import numpy as np
 import torch
+
+from text2pos.language.phrasing import Described, training
+from text2pos.language.reader import read_description
 
 _SWAPS = {"x": {"east": "west", "west": "east"}, "y": {"north": "south", "south": "north"}}
 
@@ -73,3 +77,27 @@ def flip_centers(batch: dict[str, torch.Tensor], aug: Augmentation) -> dict[str,
     center[fx, :, 0] = 1.0 - center[fx, :, 0]
     center[fy, :, 1] = 1.0 - center[fy, :, 1]
     return {**batch, "center": center}
+
+
+_PARSED: dict[str, Described] = {}
+
+
+def _parsed(hint: str) -> Described:
+    """A template hint as (class, colour, relation), read once."""
+    if hint not in _PARSED:
+        h = read_description(hint).hints[0]
+        _PARSED[hint] = (h.class_name, h.color, h.relation or "on-top")
+    return _PARSED[hint]
+
+
+def rephrase(hints: list[list[str]], rng: np.random.Generator, share: float) -> list[list[str]]:
+    """The template hints of a ``share`` of the descriptions rewritten by the training
+    phrasing generator, one sentence per hint (the others unchanged)."""
+    if share <= 0:
+        return hints
+    return [
+        training([_parsed(s) for s in row], rng, group_share=0.0, heading_share=0.0).sentences
+        if rng.random() < share
+        else row
+        for row in hints
+    ]

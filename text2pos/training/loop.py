@@ -17,6 +17,7 @@ from tqdm import tqdm
 from text2pos import config as config_module
 from text2pos.inputs.database import CellDatabase, load_split
 from text2pos.inputs.text import TextInputs
+from text2pos.language.phrasing import training_words
 from text2pos.models.checkpoint import save_checkpoint
 from text2pos.models.text import build_vocabulary
 from text2pos.training import distributed
@@ -52,7 +53,10 @@ def start_run(conf: Any, data: Path, pointnet: Path, out: Path) -> Run:
     rng = seed_everything(conf.seed, rank)
     train = load_split(Path(data), "train", pointnet, conf.device)
     val = load_split(Path(data), "val", pointnet, conf.device)
-    vocabulary = build_vocabulary(sorted(set(train.desc_hints.ravel().tolist())))
+    sentences = sorted(set(train.desc_hints.ravel().tolist()))
+    if conf.phrasing_share > 0:  # the words the training phrasings use too
+        sentences += training_words()
+    vocabulary = build_vocabulary(sentences)
     text = TextInputs(conf.model.text_encoder, vocabulary, out / "sentence_embeddings.npz")
     sentences = with_flipped(train.desc_hints.ravel().tolist() + val.desc_hints.ravel().tolist())
     if rank == 0:
