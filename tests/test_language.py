@@ -88,8 +88,49 @@ def read(text, heading=None):
         # what is seen while facing a way lies that way
         ("Looking east, I see a bin right next to me.", [("trash bin", None, "west")]),
         ("Facing north I can see a pole.", [("pole", None, "south")]),
-        # on-top before a noun phrase with modifiers
+        # on-top before a noun phrase with modifiers, and phrases of place
         ("I am standing at a retaining wall.", [("wall", None, "on-top")]),
+        ("I'm in the middle of a big car park.", [("parking", None, "on-top")]),
+        ("I'm at the edge of the road.", [("road", None, "on-top")]),
+        ("I'm crossing a grey street.", [("road", "gray", "on-top")]),
+        ("I'm on some bare ground.", [("terrain", None, "on-top")]),
+        # a distance and a bare direction, and a side: seen from the speaker
+        ("A lamp about 10 m north.", [("lamp", None, "south")]),
+        ("On the north side there is a pavement.", [("sidewalk", None, "south")]),
+        # "behind it", "beyond", "then": where the object before it is
+        (
+            "To my west is a pavement and behind it a building.",
+            [("sidewalk", None, "east"), ("building", None, "east")],
+        ),
+        (
+            "There's a pavement to my west with the road beyond it.",
+            [("sidewalk", None, "east"), ("road", None, "east")],
+        ),
+        # a clause that only gives a direction: about the object before it
+        ("I'm in front of a garage, which is to my north.", [("garage", None, "south")]),
+        # a direction beats "next to" in one clause; the compass beats the body
+        ("I'm next to a bin to my north.", [("trash bin", None, "south")]),
+        ("A fence is behind me to the south.", [("fence", None, "north")]),
+        # "around" before a number is no relation
+        ("To the north, around 7 m away, there's a pole.", [("pole", None, "south")]),
+        # lists: a leading cue governs the list, a trailing one too, ", and" starts anew
+        (
+            "To my north I see a bin and a pole, and a tree is to my east.",
+            [("trash bin", None, "south"), ("pole", None, "south"), ("vegetation", None, "west")],
+        ),
+        (
+            "Ahead is a bin, and a pole and a tree are to my south.",
+            [("trash bin", None, None), ("pole", None, "north"), ("vegetation", None, "north")],
+        ),
+        (
+            "A bin, a pole and a tree to my north.",
+            [("trash bin", None, "south"), ("pole", None, "south"), ("vegetation", None, "south")],
+        ),
+        # a semicolon ends what a cue governs
+        (
+            "East of me is a bin; a pole is to my north.",
+            [("trash bin", None, "west"), ("pole", None, "south")],
+        ),
     ],
 )
 def test_reader_rules(text, expected):
@@ -213,6 +254,11 @@ def test_held_out_phrasings_are_seeded_and_one_sentence_per_hint():
 
 
 def test_body_directions_without_my():
+    assert read("On my left are a bin and a pole, and behind me a tree.", "north") == [
+        ("trash bin", None, "east"),
+        ("pole", None, "east"),
+        ("vegetation", None, "north"),
+    ]
     assert read("On the left is a bin.", "north") == [("trash bin", None, "east")]
     assert read("A bin is in front.", "north") == [("trash bin", None, "south")]
     assert read("A bin is on the right hand side.", "east") == [("trash bin", None, "north")]
@@ -256,7 +302,7 @@ def test_training_phrasings_are_their_own_and_read_back():
         right["hints"] += counts["hints"]
     assert grouped > 20 and headed > 50
     assert right["all"] / right["hints"] > 0.99
-    one_per_hint = phrasing.training(hints, rng, group_share=0.0, heading_share=0.0)
+    one_per_hint = phrasing.training(hints, rng, 0.0, 0.0, 0.0)
     assert one_per_hint.hints == [[w] for w in one_per_hint.written]
 
 

@@ -145,6 +145,10 @@ _TRAINING_EGO = (
     "I have {obj} on my {o} side.",
     "{Obj}, {far}{o} of me.",
     "{Obj} can be found {o} of where I stand.",
+    "{Obj} is about 5 m {o}.",
+    "On the {o} side there is {obj}.",
+    "There's {obj}, which is to my {o}.",
+    "{Obj} is behind me to the {o}.",
 )
 _TRAINING_COMPASS = (
     "I'm standing {far}{d} of {obj}.",
@@ -162,6 +166,8 @@ _TRAINING_ON_TOP = (
     "I am standing at {obj}.",
     "I'm in {obj}.",
     "The spot I'm at is on {obj}.",
+    "I'm in the middle of {obj}.",
+    "I'm at the edge of {obj}.",
 )
 # Directions of the body, for a speaker with a heading: {b} is front/left/right/back.
 _TRAINING_BODY = (
@@ -179,7 +185,12 @@ _TRAINING_BODY_FRONT = (
 _TRAINING_BODY_BACK = ("{Obj} is behind me.", "Behind me there is {obj}.")
 _TRAINING_HEADINGS = ("I'm facing {h}.", "I am looking {h}.", "Facing {h},")
 # Several objects in a sentence, all in one direction of the speaker.
-_TRAINING_GROUP_EGO = ("{objs} are to my {o}.", "To my {o} I see {objs}.")
+_TRAINING_GROUP_EGO = (
+    "{objs} are to my {o}.",
+    "To my {o} I see {objs}.",
+    "{Obj} is to my {o}, and behind it {rest}.",
+    "To the {o} there's {obj}, then {rest}.",
+)
 # Seeing while facing a way (only in a description that states no other heading).
 _TRAINING_SEEING = ("Looking {o}, I can see {obj}.", "Turning {o}, I spot {obj} nearby.")
 _TRAINING_DISTANCES = ("about 5 m ", "roughly ten metres ", "a few metres ", "some 3 m ", "")
@@ -265,11 +276,13 @@ def training(
     rng: np.random.Generator,
     group_share: float = 0.3,
     heading_share: float = 0.3,
+    join_share: float = 0.2,
 ) -> Phrased:
     """One description of ``hints`` in the training frames and names. With probability
     ``heading_share`` the text states a heading and some directions are given as left,
     right, front or back; hints of one direction are grouped in one sentence with
-    probability ``group_share`` (0 and 0: exactly one sentence per hint, in order)."""
+    probability ``group_share``, and two sentences are joined into one (", and") with
+    probability ``join_share`` (all three 0: exactly one sentence per hint, in order)."""
     heading = str(rng.choice(_COMPASS)) if rng.random() < heading_share else None
     sentences: list[str] = []
     said: list[list[Described]] = []
@@ -292,7 +305,8 @@ def training(
         if len(group) > 1:
             objs = ", ".join(p for p, _ in phrases[:-1]) + " and " + phrases[-1][0]
             frame = str(rng.choice(_TRAINING_GROUP_EGO))
-            sentence = frame.format(objs=objs, o=OPPOSITE[relation])
+            rest = " and ".join(p for p, _ in phrases[1:])
+            sentence = frame.format(objs=objs, obj=obj, Obj=obj, rest=rest, o=OPPOSITE[relation])
         elif relation == "on-top":
             sentence = str(rng.choice(_TRAINING_ON_TOP)).format(obj=obj)
         elif heading is not None and rng.random() < 0.6:
@@ -307,12 +321,21 @@ def training(
             sentence = str(rng.choice(_TRAINING_SEEING)).format(obj=obj, o=OPPOSITE[relation])
         else:
             frames = _TRAINING_EGO if rng.random() < 0.5 else _TRAINING_COMPASS
+            if heading is not None:  # "behind me" would be about the heading
+                frames = tuple(f for f in frames if "behind me" not in f)
             frame = str(rng.choice(frames))
             sentence = frame.format(
                 obj=obj, Obj=obj, d=relation, o=OPPOSITE[relation], far=far, Far=far
             )
-        sentences.append(sentence[0].upper() + sentence[1:])
-        said.append(written)
+        sentence = sentence[0].upper() + sentence[1:]
+        previous = sentences[-1] if said and said[-1] else ""
+        if previous.endswith(".") and "," not in previous + sentence and rng.random() < join_share:
+            # two sentences in one: "There's a bin to my north, and a pole is to my east."
+            sentences[-1] = f"{previous[:-1]}, and {sentence[0].lower()}{sentence[1:]}"
+            said[-1] = said[-1] + written
+        else:
+            sentences.append(sentence)
+            said.append(written)
     if heading is not None and sentences[0].endswith(","):  # "Facing east, a bin is ..."
         first = sentences.pop(1)
         said[0] = said.pop(1)

@@ -24,7 +24,8 @@ The template of KITTI360Pose ("The pose is west of a gray pole.") is one case of
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 
 from text2pos.errors import InputError
 from text2pos.language.lexicon import (
@@ -80,6 +81,7 @@ _SELF = (
     r"(?:me|us|the\s+pose|(?:my|our|the)\s+(?:position|location|spot|place)|here"
     r"|where\s+(?:i|we)(?:\s*'\s*m|\s*'\s*re|\s+am|\s+are)?(?:\s+(?:standing|stand|stood|am))?)"
 )
+_UNIT_WORD = r"(?:m|meters?|metres?|yards?|yd|ft|feet|foot|steps?)"
 # (kind, pattern); kinds: ego (the object lies in that compass direction from the speaker),
 # compass (the position lies in that direction from the object), body (a direction of the
 # speaker's body), on-top, none.
@@ -98,13 +100,25 @@ _CUES: list[tuple[str, re.Pattern]] = [
         ("body", r"\b(ahead)\b"),
         ("body", r"\b(?:at|to)\s+(?:my|our)\s+(back)\b"),
         ("on-top", r"\bon[\s-]top\s+of\b"),
+        ("on-top", r"\b(?:in|at)\s+the\s+(?:middle|centre|center)\s+of\b"),
+        ("on-top", r"\b(?:at|on)\s+the\s+edge\s+of\b|\bcrossing\b"),
         ("compass", rf"\b(?:on\s+the\s+)?{_DIR}(?:\s+side)?\s+(?:of|from)\b"),
         ("compass", rf"\bto\s+the\s+{_DIR}\s+of\b"),
-        # "to the east there is a bin", "towards the north": seen from the speaker.
+        # Seen from the speaker: "to the east there is a bin", "towards the north", "a lamp
+        # 10 m north", "on the north side there is a pavement".
         ("ego", rf"\b(?:to|towards?)\s+the\s+{_DIR}\b(?!\s+(?:of|from)\b)"),
+        ("ego", rf"\b{_UNIT_WORD}\s+(?:away\s+)?{_DIR}\b(?!\s+(?:of|from)\b)"),
+        ("ego", rf"\bon\s+the\s+{_DIR}\s+side\b(?!\s+of\b)"),
+        # Where the object before it is: "the pavement, and behind it a building".
+        (
+            "inherit",
+            r"\b(?:behind|beyond|past|after)\s+(?:it|them|that|those|this)\b|\bbeyond\b"
+            r"|\bfurther\s+(?:on|off|down|away|along|out)\b|\bthen\b",
+        ),
         (
             "none",
-            r"\b(?:next\s+to|near(?:by)?|beside|besides|by|close\s+(?:to|by)|around|between"
+            r"\b(?:next\s+to|near(?:by)?|beside|besides|by|close\s+(?:to|by)"
+            r"|around(?!\s+(?:\d|a\s+few\b|one\b|two\b|three\b|four\b|five\b|ten\b))|between"
             r"|among|alongside|along|opposite|across\s+from|in\s+front\s+of|behind"
             r"|(?:to\s+the\s+)?(?:left|right)\s+of|facing|past|beyond|under|beneath|below"
             r"|above)\b",
@@ -144,9 +158,9 @@ _NUMBER_WORDS = {
     "a few": 3,
 }
 _NUMBER_WORD = "|".join(sorted(_NUMBER_WORDS, key=len, reverse=True))
-_UNIT = r"(?P<unit>m|meters?|metres?|yards?|yd|ft|feet|foot|steps?)"
 _DISTANCE = re.compile(
-    rf"\b(?:(?P<value>\d+(?:\.\d+)?)\s*|(?P<word>{_NUMBER_WORD})\s+){_UNIT}\b", re.IGNORECASE
+    rf"\b(?:(?P<value>\d+(?:\.\d+)?)\s*|(?P<word>{_NUMBER_WORD})\s+)(?P<unit>{_UNIT_WORD})\b",
+    re.IGNORECASE,
 )
 _UNIT_M = {
     **dict.fromkeys(("m", "meter", "meters", "metre", "metres"), 1.0),
@@ -155,7 +169,7 @@ _UNIT_M = {
     **dict.fromkeys(("step", "steps"), 0.75),
 }
 _CLAUSE = re.compile(r",|;|:|\band\b|\bbut\b|\bwhile\b|\bwhereas\b|\bwith\b", re.IGNORECASE)
-_SENTENCE = re.compile(r"[^.!?\n]+")
+_SENTENCE = re.compile(r"[^.!?;\n]+")
 # Words that carry no object, relation or distance: not reported as skipped.
 _FUNCTION_WORDS = frozenset(
     "a an the is am are was be being there here it its this that these those i i'm im me my "
@@ -343,6 +357,12 @@ def _read_sentence(
         for m in _DISTANCE.finditer(sentence)
     ]
     clauses = _clauses(sentence)
+    # listed[i]: clauses i and i + 1 are items of one list ("a bin and a pole"), joined by
+    # a bare "and" (", and" starts a new clause)
+    listed = [
+        re.fullmatch(r"\s*and\s*", sentence[a[1] : b[0]], re.IGNORECASE) is not None
+        for a, b in zip(clauses, clauses[1:])
+    ]
 
     def clause_of(position: int) -> int:
         return next(i for i, (a, b) in enumerate(clauses) if position <= b)
@@ -350,30 +370,38 @@ def _read_sentence(
     cue_in: dict[int, list[_Cue]] = {}
     for cue in cues:
         cue_in.setdefault(clause_of(cue.start), []).append(cue)
-    hints = []
+    hints: list[Hint] = []
+    kinds: list[str | None] = []  # the kind of cue each hint took
     for i, m in enumerate(mentions):
         c = clause_of(m.start)
+        here = cue_in.get(c, [])
         # A cue about an object ("west of", "next to", "on") governs the mention it
         # stands right before; one about the speaker ("to my east") its whole clause.
         previous_end = mentions[i - 1].end if i else 0
         own = [
             q
-            for q in cue_in.get(c, [])
-            if q.kind in ("compass", "none", "on-top")
+            for q in here
+            if q.kind in ("compass", "none", "on-top", "inherit")
             and previous_end <= q.start
             and q.end <= m.start
         ]
-        speaker = [q for q in cue_in.get(c, []) if q.kind in ("ego", "body")]
-        if own:
+        speaker = [q for q in here if q.kind in ("ego", "body")]
+        if any(q.kind == "ego" for q in speaker):
+            speaker = [q for q in speaker if q.kind == "ego"]  # "behind me to the south"
+        directional = [q for q in speaker if q.kind == "ego" or heading is not None]
+        if own and not (max(own, key=lambda q: q.end).kind == "none" and directional):
             cue = max(own, key=lambda q: q.end)
         elif speaker:
             cue = min(speaker, key=lambda q: _gap(q, m))
-        else:  # the next clause's cue, else the previous one's
-            later = [j for j in cue_in if j > c]
-            earlier = [j for j in cue_in if j < c]
-            options = cue_in[min(later)] if later else cue_in[max(earlier)] if earlier else []
-            cue = min(options, key=lambda q: _gap(q, m), default=None)
-        relation, warning = _relation(cue, heading)
+        elif any(q.kind == "inherit" for q in here):
+            cue = next(q for q in here if q.kind == "inherit")
+        else:
+            cue = _carried(cue_in, c, mentions, clause_of, m, listed)
+        if cue is not None and cue.kind == "inherit":
+            relation = hints[-1].relation if hints else None
+            warning = None if hints else "no direction given"
+        else:
+            relation, warning = _relation(cue, heading)
         if relation is None and looking and (cue is None or cue.kind == "none"):
             # "Looking east, I see a bin (right next to me)": the bin lies east.
             relation, warning = OPPOSITE[looking], None
@@ -392,6 +420,21 @@ def _read_sentence(
                 warning=warning,
             )
         )
+        kinds.append(None if cue is None else cue.kind)
+    # A clause that gives a direction and names nothing ("..., which is to my north") says
+    # where the object before it is, if that one had no direction.
+    for c, clause_cues in cue_in.items():
+        if any(clause_of(m.start) == c for m in mentions):
+            continue
+        cue = next((q for q in clause_cues if q.kind in ("ego", "compass", "body")), None)
+        before = [j for j, m in enumerate(mentions) if clause_of(m.start) < c]
+        if cue is None or not before or hints[before[-1]].relation is not None:
+            continue
+        if kinds[before[-1]] not in (None, "none"):
+            continue
+        relation, warning = _relation(cue, heading)
+        if relation is not None:
+            hints[before[-1]] = replace(hints[before[-1]], relation=relation, warning=warning)
     consumed = used + heading_spans + [(c.start, c.end) for c in cues]
     consumed += [(a, b) for a, b, _ in distances]
     skipped = [
@@ -401,6 +444,56 @@ def _read_sentence(
         and not any(a <= w.start() < b for a, b in consumed)
     ]
     return hints, skipped
+
+
+def _carried(
+    cue_in: dict[int, list[_Cue]],
+    c: int,
+    mentions: list[_Mention],
+    clause_of: Callable[[int], int],
+    mention: _Mention,
+    listed: list[bool],
+) -> _Cue | None:
+    """The cue a clause without one takes. Within a list (items joined by a bare "and"):
+    the cue that leads the list ("to my north I see a bin and a pole") or trails it ("a bin
+    and two poles to my north"); else the next clause's when it trails that clause's
+    mentions ("a bin, a pole and a tree to my north"), else the previous clause's ("on my
+    left a bin, a pole and a tree"). A place ("on the road") and "behind it" are never
+    carried."""
+
+    def carried(j: int) -> list[_Cue]:
+        return [q for q in cue_in.get(j, []) if q.kind not in ("on-top", "inherit")]
+
+    def first_mention(j: int) -> int | None:
+        return min((m.start for m in mentions if clause_of(m.start) == j), default=None)
+
+    def trailing(j: int) -> list[_Cue]:
+        first = first_mention(j)
+        return [q for q in carried(j) if first is None or q.start > first]
+
+    j = c
+    while j > 0 and listed[j - 1]:  # back to the start of the list
+        j -= 1
+        first = first_mention(j)
+        leading = [q for q in carried(j) if first is not None and q.end <= first]
+        if leading:
+            return leading[-1]
+        if carried(j):
+            break
+    j = c
+    while j < len(listed) and listed[j]:  # on to its end
+        j += 1
+        if trailing(j):
+            return min(trailing(j), key=lambda q: _gap(q, mention))
+        if carried(j):
+            break
+    later = [j for j in sorted(cue_in) if j > c and carried(j)]
+    if later and trailing(later[0]):
+        return min(trailing(later[0]), key=lambda q: _gap(q, mention))
+    earlier = [j for j in sorted(cue_in) if j < c and carried(j)]
+    if earlier:
+        return min(carried(earlier[-1]), key=lambda q: _gap(q, mention))
+    return None
 
 
 def _before_mention(sentence: str, cue: _Cue, mentions: list[_Mention]) -> bool:

@@ -96,7 +96,7 @@ def rephrase(hints: list[list[str]], rng: np.random.Generator, share: float) -> 
     if share <= 0:
         return hints
     return [
-        training([_parsed(s) for s in row], rng, group_share=0.0, heading_share=0.0).sentences
+        training([_parsed(s) for s in row], rng, 0.0, 0.0, 0.0).sentences
         if rng.random() < share
         else row
         for row in hints

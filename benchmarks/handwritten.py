@@ -1,0 +1,151 @@
+"""Localization from descriptions written by hand, and the reader's accuracy on them.
+
+``benchmarks/data/handwritten_full_test.jsonl``: 60 positions of the ``full`` city's test
+split (seed 0), each described as a person standing there would (written from the objects
+around the position: their classes, colours and where they lie, not by rewording the
+template hints), with the hints a perfect reader would take from each description: the
+span of each mention, its class, colour (None when not said) and the relation of the
+position to it (None when the sentence gives no direction).
+
+Printed and written to JSON: the reader's per-hint accuracy (a hint is matched to the
+read hint whose span overlaps its own; none: wrong), refusals, and fine-stage localization
+recall at k=1/5/10 within 5/10/15 m for three texts at the same positions: the hand-written
+descriptions through the reader, the same hints as annotated (a perfect reader), and the
+dataset's template description of the position.
+
+    python benchmarks/handwritten.py --data data_full --coarse RUN/coarse.pt --fine RUN/fine.pt
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+from common import machine, write_results
+
+from text2pos.dataset.schema import Scene
+from text2pos.errors import InputError
+from text2pos.language.reader import Hint, read_description
+from text2pos.localize import Localizer
+from text2pos.metrics import recall_at
+
+HERE = Path(__file__).parent
+TOP_K = (1, 5, 10)
+THRESHOLDS_M = (5.0, 10.0, 15.0)
+
+
+def load(path: Path) -> list[dict]:
+    return [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
+
+
+def score_reading(item: dict, hints: list[Hint]) -> dict[str, int]:
+    """Class, colour, relation and all-three hits of a reading against the annotation."""
+    right = {"class": 0, "color": 0, "relation": 0, "all": 0, "hints": len(item["hints"])}
+    for truth in item["hints"]:
+        a, b = truth["span"]
+        read = next((h for h in hints if h.start < b and a < h.end), None)
+        if read is None:
+            continue
+        hits = (
+            read.class_name == truth["class"],
+            read.color == truth["color"],
+            read.relation == truth["relation"],
+        )
+        for key, hit in zip(("class", "color", "relation"), hits):
+            right[key] += hit
+        right["all"] += all(hits)
+    return right
+
+
+def errors(localizer: Localizer, items: list[dict], texts: list[list[str] | None]) -> np.ndarray:
+    """Distances (N, 10) of the top-10 fine estimates to the truth; inf for another scene
+    or a refused description."""
+    out = np.full((len(items), max(TOP_K)), np.inf)
+    for i, (item, hints) in enumerate(zip(items, texts)):
+        if not hints:
+            continue
+        cells, _ = localizer.retrieve([hints], max(TOP_K))
+        xy = localizer.refine([hints], cells)[0]
+        scenes = np.asarray(localizer.database.scenes)[localizer.database.cell_scene[cells[0]]]
+        distance = np.linalg.norm(xy - np.asarray(item["pose_xy"]), axis=-1)
+        out[i] = np.where(scenes == item["scene"], distance, np.inf)
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--data", required=True)
+    parser.add_argument("--coarse", required=True)
+    parser.add_argument("--fine", required=True)
+    parser.add_argument("--file", default=str(HERE / "data" / "handwritten_full_test.jsonl"))
+    parser.add_argument("--out", default="benchmarks/results/handwritten.json")
+    args = parser.parse_args()
+    items = load(Path(args.file))
+    localizer = Localizer.load(Path(args.data), Path(args.coarse), Path(args.fine), split="test")
+    right = {"class": 0, "color": 0, "relation": 0, "all": 0, "hints": 0}
+    read_texts: list[list[str] | None] = []
+    refused, extra, wrong = 0, 0, []
+    for item in items:
+        try:
+            reading = read_description(item["description"], item["heading"])
+        except InputError:
+            refused += 1
+            read_texts.append(None)
+            right["hints"] += len(item["hints"])
+            continue
+        read_texts.append(reading.canonical())
+        counts = score_reading(item, reading.hints)
+        for key, value in counts.items():
+            right[key] += value
+        if counts["all"] < counts["hints"]:
+            wrong.append(item["description"])
+        extra += max(len(reading.hints) - len(item["hints"]), 0)
+    annotated = [
+        [
+            Hint(0, 0, h["text"], h["class"], h["color"], h["relation"]).canonical()
+            for h in item["hints"]
+        ]
+        for item in items
+    ]
+    scenes: dict[str, Scene] = {}
+    template = []
+    for item in items:
+        scene = scenes.setdefault(item["scene"], Scene(Path(args.data), item["scene"]))
+        d = int(np.flatnonzero(scene.queries["desc_pose"] == item["pose_index"])[0])
+        template.append([str(t) for t in scene.queries["hint_text"][d]])
+    rows = {
+        "hand-written, read": errors(localizer, items, read_texts),
+        "hand-written, as annotated": errors(localizer, items, annotated),
+        "template, same positions": errors(localizer, items, template),
+    }
+    recall = {name: recall_at(e, TOP_K, THRESHOLDS_M) for name, e in rows.items()}
+    total = right.pop("hints")
+    accuracy = {key: value / max(total, 1) for key, value in right.items()}
+    print(f"{len(items)} descriptions, {total} hints; refused {refused}; extra hints read {extra}")
+    print("reader per hint:", {k: round(v, 3) for k, v in accuracy.items()})
+    print("| text | within 5 m | within 10 m | within 15 m |")
+    print("|---|---|---|---|")
+    for name, r in recall.items():
+        cells = ["/".join(f"{r[str(k)][f'{e:g}']:.2f}" for k in TOP_K) for e in THRESHOLDS_M]
+        print(f"| {name} | " + " | ".join(cells) + " |")
+    write_results(
+        {
+            **machine(),
+            "descriptions": len(items),
+            "hints": total,
+            "refused": refused,
+            "extra_hints": extra,
+            "hint_accuracy": accuracy,
+            "recall": recall,
+            "not_read_right": wrong,
+        },
+        Path(args.out),
+    )
+
+
+if __name__ == "__main__":
+    main()
