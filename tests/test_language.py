@@ -126,6 +126,37 @@ def read(text, heading=None):
             "A bin, a pole and a tree to my north.",
             [("trash bin", None, "south"), ("pole", None, "south"), ("vegetation", None, "south")],
         ),
+        # more ways to say where from the speaker
+        (
+            "Bushes separate me from the road on the east.",
+            [("vegetation", None, "west"), ("road", None, "west")],
+        ),
+        (
+            "On the south pavement there's a bin.",
+            [("sidewalk", None, "north"), ("trash bin", None, "north")],
+        ),
+        ("Further north there's a pole.", [("pole", None, "south")]),
+        ("Looking east there is a wall.", [("wall", None, "west")]),
+        ("I'm walking along a road.", [("road", None, "on-top")]),
+        ("I'm at the entrance of a car park.", [("parking", None, "on-top")]),
+        # "next to me" after its object; a place after a located object is where it stands
+        (
+            "There's a sign right next to me and the road is 3 m south of me.",
+            [("traffic sign", None, None), ("road", None, "north")],
+        ),
+        (
+            "To the south is a bus stop on the pavement.",
+            [("stop", None, "north"), ("sidewalk", None, "north")],
+        ),
+        (
+            "I'm at a junction on a grey road.",
+            [("road", None, "on-top"), ("road", "gray", "on-top")],
+        ),
+        # a direction given earlier wins over "near" in between
+        (
+            "Over to the south-east, near the pavement, there's a box and a bin.",
+            [("sidewalk", None, None), ("box", None, "north"), ("trash bin", None, "north")],
+        ),
         # a semicolon ends what a cue governs
         (
             "East of me is a bin; a pole is to my north.",
@@ -260,6 +291,7 @@ def test_body_directions_without_my():
         ("vegetation", None, "north"),
     ]
     assert read("On the left is a bin.", "north") == [("trash bin", None, "east")]
+    assert read("My back is to a house.", "south") == [("building", None, "south")]
     assert read("A bin is in front.", "north") == [("trash bin", None, "south")]
     assert read("A bin is on the right hand side.", "east") == [("trash bin", None, "north")]
 

@@ -99,9 +99,11 @@ _CUES: list[tuple[str, re.Pattern]] = [
         ("body", rf"\b(behind)\s+{_SELF}\b"),
         ("body", r"\b(ahead)\b"),
         ("body", r"\b(?:at|to)\s+(?:my|our)\s+(back)\b"),
+        ("body", r"\b(?:my|our)\s+(back)s?\s+(?:is|are)\s+(?:to|against|towards?)\b"),
         ("on-top", r"\bon[\s-]top\s+of\b"),
         ("on-top", r"\b(?:in|at)\s+the\s+(?:middle|centre|center)\s+of\b"),
-        ("on-top", r"\b(?:at|on)\s+the\s+edge\s+of\b|\bcrossing\b"),
+        ("on-top", r"\b(?:at|on|in)\s+the\s+(?:edge|entrance|end|corner)\s+of\b|\bcrossing\b"),
+        ("on-top", r"\b(?:walking|driving|cycling|going|running)\s+(?:along|down|up)\b"),
         ("compass", rf"\b(?:on\s+the\s+)?{_DIR}(?:\s+side)?\s+(?:of|from)\b"),
         ("compass", rf"\bto\s+the\s+{_DIR}\s+of\b"),
         # Seen from the speaker: "to the east there is a bin", "towards the north", "a lamp
@@ -109,6 +111,8 @@ _CUES: list[tuple[str, re.Pattern]] = [
         ("ego", rf"\b(?:to|towards?)\s+the\s+{_DIR}\b(?!\s+(?:of|from)\b)"),
         ("ego", rf"\b{_UNIT_WORD}\s+(?:away\s+)?{_DIR}\b(?!\s+(?:of|from)\b)"),
         ("ego", rf"\bon\s+the\s+{_DIR}\s+side\b(?!\s+of\b)"),
+        ("ego", rf"\b(?:on|at|in)\s+the\s+{_DIR}\b(?!\s+(?:of|from|side)\b)"),
+        ("ego", rf"\b(?:further|farther)\s+(?:to\s+the\s+)?{_DIR}\b(?!\s+(?:of|from)\b)"),
         # Where the object before it is: "the pavement, and behind it a building".
         (
             "inherit",
@@ -341,16 +345,18 @@ def _read_sentence(
     used = [(m.start, m.end) for m in mentions]
     heading_spans = [(m.start(), m.end()) for m in _HEADING.finditer(sentence)]
     looking = None
-    if _PERCEPTION.search(sentence):
-        looking = next((m.group(1).lower() for m in _LOOKING.finditer(sentence)), None)
+    for m in _LOOKING.finditer(sentence):
+        if m.group(0).lower().startswith("looking") or _PERCEPTION.search(sentence):
+            looking = m.group(1).lower()
+            break
     cues = _cues(sentence, used + heading_spans)
     # A place word ("on", "at", "in") counts only right before a mention ("on the pavement").
     cues = [
         c
         for c in cues
         if c.kind != "on-top"
-        or "top" in sentence[c.start : c.end].lower()
-        or _before_mention(sentence, c, mentions)
+        or (" " in sentence[c.start : c.end].strip() or "crossing" in sentence[c.start : c.end])
+        or (_before_mention(sentence, c, mentions))
     ]
     distances = [
         (m.start(), m.end(), _metres(m.group("value") or m.group("word"), m.group("unit")))
@@ -372,6 +378,10 @@ def _read_sentence(
         cue_in.setdefault(clause_of(cue.start), []).append(cue)
     hints: list[Hint] = []
     kinds: list[str | None] = []  # the kind of cue each hint took
+
+    def m_end(j: int) -> int:
+        return mentions[j].end
+
     for i, m in enumerate(mentions):
         c = clause_of(m.start)
         here = cue_in.get(c, [])
@@ -385,6 +395,15 @@ def _read_sentence(
             and previous_end <= q.start
             and q.end <= m.start
         ]
+        if (
+            own
+            and hints
+            and hints[-1].relation in COMPASS
+            and _is_place_word(sentence, max(own, key=lambda q: q.end))
+            and not sentence[m_end(i - 1) : max(own, key=lambda q: q.end).start].strip()
+        ):
+            # "a bus stop to my south on the pavement": where that object stands
+            own = []
         speaker = [q for q in here if q.kind in ("ego", "body")]
         if any(q.kind == "ego" for q in speaker):
             speaker = [q for q in speaker if q.kind == "ego"]  # "behind me to the south"
@@ -395,6 +414,8 @@ def _read_sentence(
             cue = min(speaker, key=lambda q: _gap(q, m))
         elif any(q.kind == "inherit" for q in here):
             cue = next(q for q in here if q.kind == "inherit")
+        elif any(q.kind == "none" for q in here):  # "a bin right next to me"
+            cue = min((q for q in here if q.kind == "none"), key=lambda q: _gap(q, m))
         else:
             cue = _carried(cue_in, c, mentions, clause_of, m, listed)
         if cue is not None and cue.kind == "inherit":
@@ -491,9 +512,20 @@ def _carried(
     if later and trailing(later[0]):
         return min(trailing(later[0]), key=lambda q: _gap(q, mention))
     earlier = [j for j in sorted(cue_in) if j < c and carried(j)]
+    directional = [j for j in earlier if any(q.kind != "none" for q in carried(j))]
+    if directional:  # "to the east, near the pavement, there's a bin": east
+        return min(
+            (q for q in carried(directional[-1]) if q.kind != "none"),
+            key=lambda q: _gap(q, mention),
+        )
     if earlier:
         return min(carried(earlier[-1]), key=lambda q: _gap(q, mention))
     return None
+
+
+def _is_place_word(sentence: str, cue: _Cue) -> bool:
+    """Whether a cue is a bare place word ("on", "at", "in")."""
+    return cue.kind == "on-top" and " " not in sentence[cue.start : cue.end].strip()
 
 
 def _before_mention(sentence: str, cue: _Cue, mentions: list[_Mention]) -> bool:
