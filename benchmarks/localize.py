@@ -10,9 +10,11 @@ same cells mirrored (distinct embeddings of plausible cells); a hit on a mirrore
 refined in its original cell, so the fine stage costs the same. A dataset prepared at a
 small stride (e.g. ``benchmarks/ablations.py``'s 3 m test scenes, 43 262 cells) needs no
 mirroring. Queries are the
-test descriptions, as text. Measured, after 10 warm-up queries:
-- single queries: p50/p99 milliseconds of ``localize(text, k=10)`` (parse, text encoding,
-  faiss search, fine model in the top-10 cells) and of coarse retrieval alone;
+test descriptions, as text: the template, and the same descriptions rewritten in a
+person's words by the held-out phrasing generator. Measured, after 10 warm-up queries:
+- single queries: p50/p99 milliseconds of ``localize(text, k=10)`` (reading, text
+  encoding, faiss search, fine model in the top-10 cells) for template and free-text
+  queries, and of coarse retrieval alone;
 - batches: queries per second of retrieval alone and of retrieval + fine on the top-10.
 """
 
@@ -28,6 +30,7 @@ import torch
 from common import machine, percentiles, write_results
 
 from text2pos.inputs.database import cell_batch, to_device
+from text2pos.language.phrasing import held_out
 from text2pos.language.reader import read_description
 from text2pos.localize import Localizer
 from text2pos.training.augment import Augmentation, flip_centers
@@ -89,17 +92,25 @@ def main() -> None:
     rng = np.random.default_rng(0)
     chosen = rng.choice(test, min(args.queries + 10, len(test)), replace=False)
     texts = [" ".join(str(h) for h in db.desc_hints[d]) for d in chosen]
+    free_texts = []
+    for text in texts:
+        hints = [(h.class_name, h.color, h.relation) for h in read_description(text).hints]
+        free_texts.append(held_out(hints, rng).text)
 
-    single_full, single_coarse = [], []
-    for i, text in enumerate(texts):
+    single_full, single_free, single_coarse = [], [], []
+    for i, (text, free_text) in enumerate(zip(texts, free_texts)):
         t = time.perf_counter()
         localizer.localize(text, k=10)
         full = (time.perf_counter() - t) * 1000
+        t = time.perf_counter()
+        localizer.localize(free_text, k=10)
+        free = (time.perf_counter() - t) * 1000
         t = time.perf_counter()
         localizer.retrieve([read_description(text).canonical()], 10)
         coarse = (time.perf_counter() - t) * 1000
         if i >= 10:
             single_full.append(full)
+            single_free.append(free)
             single_coarse.append(coarse)
 
     hints = [read_description(t).canonical() for t in texts[: args.batch]]
@@ -118,6 +129,7 @@ def main() -> None:
         "load_seconds": load_s,
         "queries": len(single_full),
         "single_coarse_fine": percentiles(single_full),
+        "single_coarse_fine_free_text": percentiles(single_free),
         "single_coarse": percentiles(single_coarse),
         "batch": args.batch,
         "batch_coarse_qps": coarse_qps,
@@ -129,8 +141,10 @@ def main() -> None:
     for name, single, qps in (
         ("coarse", results["single_coarse"], coarse_qps),
         ("coarse + fine (top-10)", results["single_coarse_fine"], full_qps),
+        ("coarse + fine, free-text queries", results["single_coarse_fine_free_text"], None),
     ):
-        print(f"| {name} | {single['p50_ms']:.1f} | {single['p99_ms']:.1f} | {qps:.0f} |")
+        rate = f"{qps:.0f}" if qps else ""
+        print(f"| {name} | {single['p50_ms']:.1f} | {single['p99_ms']:.1f} | {rate} |")
     write_results(results, Path(args.out))
 
 

@@ -28,3 +28,35 @@ def test_results_are_written_whole(tmp_path, monkeypatch):
     written = json.loads(path.read_text())
     assert written["value"] == 1.5 and written["threads"] >= 1 and written["device"] == "cpu"
     assert [p.name for p in path.parent.iterdir()] == ["r.json"]
+
+
+@pytest.mark.parametrize(
+    "name, size", [("handwritten_full_dev.jsonl", 120), ("handwritten_full_test.jsonl", 60)]
+)
+def test_hand_written_sets_are_well_formed(name, size, monkeypatch):
+    """Every annotated hint names its span in the description, a known class and colour and
+    a relation; the scoring gives a reading that agrees with the annotation full marks."""
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    from handwritten import load, score_reading
+
+    from text2pos.labels import CLASS_NAMES, COLOR_NAMES
+    from text2pos.language.reader import Hint
+
+    items = load(BENCHMARKS / "data" / name)
+    assert len(items) == size
+    assert len({(i["scene"], i["pose_index"]) for i in items}) == size
+    for item in items:
+        assert item["scene"].startswith("synth_drive_") and len(item["pose_xy"]) == 2
+        assert item["heading"] in (None, "north", "east", "south", "west")
+        for h in item["hints"]:
+            a, b = h["span"]
+            assert item["description"][a:b] == h["text"]
+            assert h["class"] in CLASS_NAMES and h["color"] in (None, *COLOR_NAMES)
+            assert h["relation"] in (None, "north", "east", "south", "west", "on-top")
+        perfect = [
+            Hint(*h["span"], h["text"], h["class"], h["color"], h["relation"])
+            for h in item["hints"]
+        ]
+        counts = score_reading(item, perfect)
+        assert counts["all"] == counts["hints"] == len(item["hints"])
+        assert score_reading(item, [])["all"] == 0

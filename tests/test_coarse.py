@@ -229,3 +229,52 @@ def test_training_and_evaluation_with_fewer_hints(tiny_data, tiny_pointnet, tmp_
     conf = config.replace(config.EvaluateConfig(), num_hints=3, num_examples=1)
     summaries = evaluate.main(conf, tiny_data, coarse_path, fine_path, "val", tmp_path / "eval")
     assert "fine" in json.loads(summaries.read_text())["recall"]
+
+
+def test_rephrased_hints_say_the_same_things():
+    """``phrasing_share``: a share of the descriptions rewritten by the training phrasing
+    generator, one sentence per hint, that the reader reads back to the same hints."""
+    from text2pos.language.reader import read_description
+    from text2pos.training.augment import rephrase
+
+    hints = [
+        ["The pose is west of a gray pole.", "The pose is on-top of a dark-green road."],
+        ["The pose is north of a beige building.", "The pose is east of a black trash bin."],
+    ] * 20
+    assert rephrase(hints, np.random.default_rng(0), 0.0) is hints
+    a = rephrase(hints, np.random.default_rng(1), 1.0)
+    assert a == rephrase(hints, np.random.default_rng(1), 1.0)  # seeded
+    assert all(len(x) == len(y) for x, y in zip(a, hints)) and a != hints
+
+    def said(sentence):
+        return [(h.class_name, h.color, h.relation) for h in read_description(sentence).hints]
+
+    for rewritten, template in zip(a, hints):
+        for r, t in zip(rewritten, template):
+            got, want = said(r), said(t)
+            assert [g[0] for g in got] == [w[0] for w in want] and got[0][2] == want[0][2]
+            assert got[0][1] in (None, want[0][1])  # the colour, or left out
+    half = rephrase(hints, np.random.default_rng(2), 0.5)
+    assert 0 < sum(x != y for x, y in zip(half, hints)) < len(hints)
+
+
+def test_training_on_rephrased_hints(tiny_data, tiny_pointnet, tmp_path):
+    """Coarse and fine train with ``phrasing_share``; the vocabulary holds the training
+    phrasings' words, so the models read free text without unknown words."""
+    from text2pos.localize import Localizer
+    from text2pos.training import fine
+
+    run = tmp_path / "run"
+    conf = {"epochs": 1, "phrasing_share": 0.5}
+    coarse_path = coarse.main(
+        config.replace(config.COARSE_PRESETS["paper"], **conf), tiny_data, tiny_pointnet, run
+    )
+    fine_path = fine.main(
+        config.replace(config.FINE_PRESETS["paper"], **conf), tiny_data, tiny_pointnet, run
+    )
+    localizer = Localizer.load(tiny_data, coarse_path, fine_path, split="val")
+    assert {"lamppost", "carriageway", "shrubbery"} <= set(localizer.vocabulary)
+    answers = localizer.retrieve([["There's a lamppost to my north.", "I'm on a carriageway."]], 2)
+    assert answers[0].shape == (1, 2)
+    with pytest.raises(config.ConfigError, match="phrasing_share"):
+        config.CoarseConfig(phrasing_share=1.5)
