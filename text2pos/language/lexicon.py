@@ -124,6 +124,8 @@ CLASS_WORDS: dict[str, tuple[str, ...]] = {
         "pedestrian path",
         "side walk",
         "path",
+        "kerb",
+        "curb",
     ),
     "road": (
         "road",

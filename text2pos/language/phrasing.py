@@ -168,6 +168,7 @@ _TRAINING_ON_TOP = (
     "The spot I'm at is on {obj}.",
     "I'm in the middle of {obj}.",
     "I'm at the edge of {obj}.",
+    "{Obj} is under my feet.",
 )
 # Directions of the body, for a speaker with a heading: {b} is front/left/right/back.
 _TRAINING_BODY = (
@@ -190,6 +191,7 @@ _TRAINING_GROUP_EGO = (
     "To my {o} I see {objs}.",
     "{Obj} is to my {o}, and behind it {rest}.",
     "To the {o} there's {obj}, then {rest}.",
+    "{Obj} is to my {o}, with {rest} beside it.",
 )
 # Seeing while facing a way (only in a description that states no other heading).
 _TRAINING_SEEING = ("Looking {o}, I can see {obj}.", "Turning {o}, I spot {obj} nearby.")
@@ -213,7 +215,7 @@ _TRAINING_NAMES = {
     "trash bin": ("trash bin", "garbage can", "waste bin", "dustbin", "plastic bin"),
     "vending machine": ("vending machine", "drinks machine", "parking meter", "snack machine"),
     "box": ("junction box", "electric box", "cabinet", "power box", "utility cabinet"),
-    "sidewalk": ("sidewalk", "footway", "pedestrian path", "side walk", "paved footpath"),
+    "sidewalk": ("sidewalk", "footway", "pedestrian path", "side walk", "paved footpath", "kerb"),
     "road": ("road", "carriageway", "avenue", "roadway", "side street"),
     "parking": ("parking", "parking space", "parking bay", "car parking area"),
     "wall": ("wall", "brick wall", "stone wall", "garden wall", "retaining wall"),

@@ -84,7 +84,8 @@ _SELF = (
 _UNIT_WORD = r"(?:m|meters?|metres?|yards?|yd|ft|feet|foot|steps?)"
 # (kind, pattern); kinds: ego (the object lies in that compass direction from the speaker),
 # compass (the position lies in that direction from the object), body (a direction of the
-# speaker's body), on-top, none.
+# speaker's body), on-top (a place before its object), under-me (a place after it: "grass
+# under my feet"), inherit (where the object before it is: "behind it"), none.
 _CUES: list[tuple[str, re.Pattern]] = [
     (kind, re.compile(pattern, re.IGNORECASE))
     for kind, pattern in [
@@ -93,6 +94,7 @@ _CUES: list[tuple[str, re.Pattern]] = [
         ("ego", rf"\b(?:my|our)\s+{_DIR}\b"),
         ("body", r"\b(?:to|on|at)\s+(?:my|our)\s+(left|right)(?:[\s-]+hand)?(?:\s+side)?\b"),
         ("body", rf"\b(left|right)\s+of\s+{_SELF}\b"),
+        ("under-me", r"\b(?:under|beneath)\s+(?:my|our)\s+feet\b|\bunderfoot\b"),
         ("body", rf"\b(?:in\s+)?(front)\s+of\s+{_SELF}\b"),
         ("body", r"\b(?:on|to)\s+the\s+(left|right)(?:[\s-]+hand)?(?:\s+side)?\b(?!\s+of\b)"),
         ("body", r"\bin\s+(front)\b(?!\s+of\b)"),
@@ -116,7 +118,8 @@ _CUES: list[tuple[str, re.Pattern]] = [
         # Where the object before it is: "the pavement, and behind it a building".
         (
             "inherit",
-            r"\b(?:behind|beyond|past|after)\s+(?:it|them|that|those|this)\b|\bbeyond\b"
+            r"\b(?:behind|beyond|past|after|before|in\s+front\s+of|next\s+to|beside|near|by)"
+            r"\s+(?:it|them|that|those|this)\b|\bbeyond\b"
             r"|\bfurther\s+(?:on|off|down|away|along|out)\b|\bthen\b",
         ),
         (
@@ -317,7 +320,7 @@ def _relation(cue: _Cue | None, heading: str | None) -> tuple[str | None, str | 
     """The relation a cue gives a mention, and a warning when it gives less than it said."""
     if cue is None:
         return None, "no direction given"
-    if cue.kind == "on-top":
+    if cue.kind in ("on-top", "under-me"):
         return "on-top", None
     if cue.kind == "none":
         return None, None
@@ -339,8 +342,10 @@ def _clauses(sentence: str) -> list[tuple[int, int]]:
 
 
 def _read_sentence(
-    sentence: str, offset: int, heading: str | None
+    sentence: str, offset: int, heading: str | None, before: Hint | None = None
 ) -> tuple[list[Hint], list[tuple[int, int]]]:
+    """The hints and skipped words of one sentence; ``before``: the last hint of the
+    sentences before it (what "behind it" refers to at a sentence's start)."""
     mentions = _mentions(sentence)
     used = [(m.start, m.end) for m in mentions]
     heading_spans = [(m.start(), m.end()) for m in _HEADING.finditer(sentence)]
@@ -404,7 +409,7 @@ def _read_sentence(
         ):
             # "a bus stop to my south on the pavement": where that object stands
             own = []
-        speaker = [q for q in here if q.kind in ("ego", "body")]
+        speaker = [q for q in here if q.kind in ("ego", "body", "under-me")]
         if any(q.kind == "ego" for q in speaker):
             speaker = [q for q in speaker if q.kind == "ego"]  # "behind me to the south"
         directional = [q for q in speaker if q.kind == "ego" or heading is not None]
@@ -419,8 +424,9 @@ def _read_sentence(
         else:
             cue = _carried(cue_in, c, mentions, clause_of, m, listed)
         if cue is not None and cue.kind == "inherit":
-            relation = hints[-1].relation if hints else None
-            warning = None if hints else "no direction given"
+            referent = hints[-1] if hints else before
+            relation = referent.relation if referent else None
+            warning = None if referent else "no direction given"
         else:
             relation, warning = _relation(cue, heading)
         if relation is None and looking and (cue is None or cue.kind == "none"):
@@ -579,7 +585,7 @@ def read_description(text: str, heading: str | None = None) -> Reading:
         heading = stated[-1]
     hints, skipped = [], []
     for m in sentences:
-        found, missed = _read_sentence(m.group(0), m.start(), heading)
+        found, missed = _read_sentence(m.group(0), m.start(), heading, hints[-1] if hints else None)
         hints += found
         skipped += missed
     if len(hints) > MAX_HINTS:
