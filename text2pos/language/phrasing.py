@@ -310,7 +310,7 @@ def training(
             rest = " and ".join(p for p, _ in phrases[1:])
             sentence = frame.format(objs=objs, obj=obj, Obj=obj, rest=rest, o=OPPOSITE[relation])
         elif relation == "on-top":
-            sentence = str(rng.choice(_TRAINING_ON_TOP)).format(obj=obj)
+            sentence = str(rng.choice(_TRAINING_ON_TOP)).format(obj=obj, Obj=obj)
         elif heading is not None and rng.random() < 0.6:
             toward = OPPOSITE[relation]  # where the object lies from the speaker
             turn = (_COMPASS.index(toward) - _COMPASS.index(heading)) % 4
