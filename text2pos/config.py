@@ -257,6 +257,13 @@ class CoarseModelConfig:
             raise ConfigError(f"text_encoder: {self.text_encoder!r} is not lstm or sentence")
 
 
+def _check_shares(conf) -> None:
+    for name in ("phrasing_share", "omit_color", "omit_relation"):
+        value = getattr(conf, name)
+        if not 0.0 <= value <= 1.0:
+            raise ConfigError(f"{name}: {value} is not in [0, 1]")
+
+
 @dataclass(frozen=True)
 class CoarseConfig:
     """Text-to-cell retrieval training (paper: Adam, batch 64, lr 1e-3, margin 0.35)."""
@@ -274,12 +281,16 @@ class CoarseConfig:
     # phrasing generator (``language.phrasing.training``, one sentence per hint), for
     # models that read raw sentences (0: the template only).
     phrasing_share: float = 0.0
+    # Shares of the training hints whose colour, or direction, is left out as people leave
+    # them out: the hint then reads as the reader writes it ("The pose is west of a pole.",
+    # "The pose is near a gray pole.").
+    omit_color: float = 0.0
+    omit_relation: float = 0.0
     seed: int = 0
     device: str = "cpu"
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.phrasing_share <= 1.0:
-            raise ConfigError(f"phrasing_share: {self.phrasing_share} is not in [0, 1]")
+        _check_shares(self)
 
 
 COARSE_PRESETS: dict[str, CoarseConfig] = {
@@ -324,12 +335,13 @@ class FineConfig:
     augment: bool = True  # instance rotation (the paper uses no description augmentation here)
     min_hints: int = 0  # as in CoarseConfig
     phrasing_share: float = 0.0  # as in CoarseConfig
+    omit_color: float = 0.0  # as in CoarseConfig
+    omit_relation: float = 0.0
     seed: int = 0
     device: str = "cpu"
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.phrasing_share <= 1.0:
-            raise ConfigError(f"phrasing_share: {self.phrasing_share} is not in [0, 1]")
+        _check_shares(self)
 
 
 FINE_PRESETS: dict[str, FineConfig] = {

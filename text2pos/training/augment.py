@@ -6,13 +6,14 @@ and hints rewritten in a person's words by the training phrasing generator."""
 from __future__ import annotations
 
 import re
+from dataclasses import replace
 from typing import NamedTuple
 
 import numpy as np
 import torch
 
 from text2pos.language.phrasing import Described, training
-from text2pos.language.reader import read_description
+from text2pos.language.reader import Hint, read_description
 
 _SWAPS = {"x": {"east": "west", "west": "east"}, "y": {"north": "south", "south": "north"}}
 
@@ -79,15 +80,18 @@ def flip_centers(batch: dict[str, torch.Tensor], aug: Augmentation) -> dict[str,
     return {**batch, "center": center}
 
 
-_PARSED: dict[str, Described] = {}
+_PARSED: dict[str, Hint] = {}
 
 
-def _parsed(hint: str) -> Described:
-    """A template hint as (class, colour, relation), read once."""
+def _parsed(hint: str) -> Hint:
+    """A template hint as read, read once."""
     if hint not in _PARSED:
-        h = read_description(hint).hints[0]
-        _PARSED[hint] = (h.class_name, h.color, h.relation or "on-top")
+        _PARSED[hint] = read_description(hint).hints[0]
     return _PARSED[hint]
+
+
+def _described(h: Hint) -> Described:
+    return (h.class_name, h.color, h.relation or "on-top")
 
 
 def rephrase(hints: list[list[str]], rng: np.random.Generator, share: float) -> list[list[str]]:
@@ -96,8 +100,35 @@ def rephrase(hints: list[list[str]], rng: np.random.Generator, share: float) -> 
     if share <= 0:
         return hints
     return [
-        training([_parsed(s) for s in row], rng, 0.0, 0.0, 0.0).sentences
+        training([_described(_parsed(s)) for s in row], rng, 0.0, 0.0, 0.0).sentences
         if rng.random() < share
         else row
         for row in hints
     ]
+
+
+def omit(
+    hints: list[list[str]], rng: np.random.Generator, color: float, relation: float
+) -> list[list[str]]:
+    """Template hints with the colour left out of a ``color`` share of them and the
+    direction of a ``relation`` share ("near"), written as the reader writes such hints."""
+    if color <= 0 and relation <= 0:
+        return hints
+    out = []
+    for row in hints:
+        new_row = []
+        for sentence in row:
+            h = _parsed(sentence)
+            keep_color = rng.random() >= color
+            keep_relation = rng.random() >= relation
+            if keep_color and keep_relation:
+                new_row.append(sentence)
+                continue
+            h = replace(
+                h,
+                color=h.color if keep_color else None,
+                relation=h.relation if keep_relation else None,
+            )
+            new_row.append(h.canonical())
+        out.append(new_row)
+    return out

@@ -18,6 +18,7 @@ from text2pos import config as config_module
 from text2pos.inputs.database import CellDatabase, load_split
 from text2pos.inputs.text import TextInputs
 from text2pos.language.phrasing import training_words
+from text2pos.language.reader import Hint
 from text2pos.models.checkpoint import save_checkpoint
 from text2pos.models.text import build_vocabulary
 from text2pos.training import distributed
@@ -56,6 +57,8 @@ def start_run(conf: Any, data: Path, pointnet: Path, out: Path) -> Run:
     sentences = sorted(set(train.desc_hints.ravel().tolist()))
     if conf.phrasing_share > 0:  # the words the training phrasings use too
         sentences += training_words()
+    if conf.omit_relation > 0:  # "The pose is near a pole."
+        sentences.append(Hint(0, 0, "", "pole", None, None).canonical())
     vocabulary = build_vocabulary(sentences)
     text = TextInputs(conf.model.text_encoder, vocabulary, out / "sentence_embeddings.npz")
     sentences = with_flipped(train.desc_hints.ravel().tolist() + val.desc_hints.ravel().tolist())
