@@ -26,6 +26,7 @@ from __future__ import annotations
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 
 from text2pos.errors import InputError
 from text2pos.language.lexicon import (
@@ -341,11 +342,14 @@ def _clauses(sentence: str) -> list[tuple[int, int]]:
     return bounds
 
 
+@lru_cache(maxsize=4096)
 def _read_sentence(
-    sentence: str, offset: int, heading: str | None, before: Hint | None = None
-) -> tuple[list[Hint], list[tuple[int, int]]]:
-    """The hints and skipped words of one sentence; ``before``: the last hint of the
-    sentences before it (what "behind it" refers to at a sentence's start)."""
+    sentence: str, heading: str | None, before: tuple[str | None] | None
+) -> tuple[tuple[Hint, ...], tuple[tuple[int, int], ...]]:
+    """The hints and skipped words of one sentence (spans within it); ``before``: the
+    relation of the last hint of the sentences before it, if any (what "behind it" refers
+    to at a sentence's start). Cached: descriptions repeat sentences ("I'm on the
+    pavement.", every template hint), and reading one costs about 0.2 ms."""
     mentions = _mentions(sentence)
     used = [(m.start, m.end) for m in mentions]
     heading_spans = [(m.start(), m.end()) for m in _HEADING.finditer(sentence)]
@@ -424,8 +428,8 @@ def _read_sentence(
         else:
             cue = _carried(cue_in, c, mentions, clause_of, m, listed)
         if cue is not None and cue.kind == "inherit":
-            referent = hints[-1] if hints else before
-            relation = referent.relation if referent else None
+            referent = (hints[-1].relation,) if hints else before
+            relation = referent[0] if referent else None
             warning = None if referent else "no direction given"
         else:
             relation, warning = _relation(cue, heading)
@@ -437,8 +441,8 @@ def _read_sentence(
         color = color_of(m.modifier, m.colors) if m.colors else None
         hints.append(
             Hint(
-                start=offset + m.start,
-                end=offset + m.end,
+                start=m.start,
+                end=m.end,
                 text=sentence[m.start : m.end],
                 class_name=_PHRASES[m.name.lower()],
                 color=color,
@@ -465,12 +469,12 @@ def _read_sentence(
     consumed = used + heading_spans + [(c.start, c.end) for c in cues]
     consumed += [(a, b) for a, b, _ in distances]
     skipped = [
-        (offset + w.start(), offset + w.end())
+        (w.start(), w.end())
         for w in _WORD.finditer(sentence)
         if w.group(0).lower() not in _FUNCTION_WORDS
         and not any(a <= w.start() < b for a, b in consumed)
     ]
-    return hints, skipped
+    return tuple(hints), tuple(skipped)
 
 
 def _carried(
@@ -585,9 +589,11 @@ def read_description(text: str, heading: str | None = None) -> Reading:
         heading = stated[-1]
     hints, skipped = [], []
     for m in sentences:
-        found, missed = _read_sentence(m.group(0), m.start(), heading, hints[-1] if hints else None)
-        hints += found
-        skipped += missed
+        before = (hints[-1].relation,) if hints else None
+        found, missed = _read_sentence(m.group(0), heading, before)
+        o = m.start()
+        hints += [replace(h, start=h.start + o, end=h.end + o) for h in found]
+        skipped += [(a + o, b + o) for a, b in missed]
     if len(hints) > MAX_HINTS:
         raise InputError(f"description: {len(hints)} objects named, at most {MAX_HINTS}")
     if not hints:
