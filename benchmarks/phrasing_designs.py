@@ -1,14 +1,17 @@
 """Which design reads people's words best (issue: descriptions in people's own words).
 
-Three designs, each trained on the same city with the demo's schedule (the `best` presets,
-fewer epochs) and the same PointNet++:
+Designs, each trained on the same city with the demo's schedule (the `best` presets, fewer
+epochs) and the same PointNet++:
 
 - ``reader``: the models are trained on the template; at inference the reader turns a
   description into template hints (``Hint.canonical``).
+- ``reader+omit``: the same, trained with a fifth of the hints' colours and a tenth of
+  their directions left out, as people leave them out (``omit_color=0.2``,
+  ``omit_relation=0.1``): the reader's hints then look like training hints.
 - ``raw``: the models are trained on descriptions rewritten by the training phrasing
   generator (``phrasing_share=1``) and read the raw sentences (one per hint) at inference.
-- ``both``: trained on a half-and-half mix; evaluated on the reader's hints and on the raw
-  sentences.
+- ``both``: trained on a half-and-half mix of template and training phrasings, with the
+  omissions; evaluated on the reader's hints and on the raw sentences.
 
 Each is evaluated on the split's template descriptions and on the same descriptions
 rewritten by the *held-out* generator (never used for training or tuning), given to the
@@ -35,7 +38,13 @@ from text2pos.metrics import recall_at
 from text2pos.synth import generate
 from text2pos.training import coarse, fine, pretrain
 
-DESIGNS = {"reader": 0.0, "raw": 1.0, "both": 0.5}
+OMIT = {"omit_color": 0.2, "omit_relation": 0.1}
+DESIGNS: dict[str, dict] = {
+    "reader": {},
+    "reader+omit": OMIT,
+    "raw": {"phrasing_share": 1.0},
+    "both": {"phrasing_share": 0.5, **OMIT},
+}
 
 
 def main() -> None:
@@ -62,10 +71,10 @@ def main() -> None:
     conf = EvaluateConfig(seed=args.seed)
     results: dict = {}
     for design in args.design or list(DESIGNS):
-        share = DESIGNS[design]
+        settings = DESIGNS[design]
         run = out / f"run_{design}_seed{args.seed}"
         start = time.perf_counter()
-        common = {"phrasing_share": share, "seed": args.seed}
+        common = {**settings, "seed": args.seed}
         c = config.replace(demo.DEMO_COARSE, epochs=args.coarse_epochs, **common)
         f = config.replace(demo.DEMO_FINE, epochs=args.fine_epochs, **common)
         coarse_path = coarse.main(c, data, pointnet, run)
@@ -76,7 +85,7 @@ def main() -> None:
         reader_hints, reader = free_phrasing(localizer.database, args.seed)
         if design != "raw":
             inputs["held-out, reader"] = reader_hints
-        if design != "reader":
+        if "phrasing_share" in settings:
             phrasings = held_out_phrasings(localizer.database, args.seed)
             inputs["held-out, raw"] = [p.sentences for p in phrasings]
         rows = {}
@@ -84,7 +93,7 @@ def main() -> None:
             errors = predict(localizer, conf, hints)["fine_error_m"]
             rows[name] = recall_at(errors, conf.top_k, conf.thresholds_m)
         results[design] = {
-            "phrasing_share": share,
+            "settings": settings,
             "train_seconds": round(seconds, 1),
             "recall": rows,
             "reader": reader,

@@ -297,9 +297,14 @@ COARSE_PRESETS: dict[str, CoarseConfig] = {
     "paper": CoarseConfig(),
     # Chosen on the full synthetic city's validation split (README, "Choosing best"):
     # symmetric InfoNCE with a learned temperature from 0.2 (floor 0.05) beat the ranking
-    # loss, the MiniLM text head, the transformer cell encoder and hard negatives.
+    # loss, the MiniLM text head, the transformer cell encoder and hard negatives; hints
+    # with their colour or direction left out now and then (as people leave them out) beat
+    # the template alone on template and free text both (README, "Descriptions in
+    # people's words").
     "best": CoarseConfig(
-        model=CoarseModelConfig(loss="infonce", initial_temperature=0.2, temperature_floor=0.05)
+        model=CoarseModelConfig(loss="infonce", initial_temperature=0.2, temperature_floor=0.05),
+        omit_color=0.2,
+        omit_relation=0.1,
     ),
 }
 
@@ -347,8 +352,9 @@ class FineConfig:
 FINE_PRESETS: dict[str, FineConfig] = {
     "paper": FineConfig(),
     # The matching-free regressor lost to the paper's matcher on the full city's
-    # validation split (README, "Choosing best").
-    "best": FineConfig(),
+    # validation split (README, "Choosing best"); hints with their colour or direction left
+    # out as in the coarse preset.
+    "best": FineConfig(omit_color=0.2, omit_relation=0.1),
 }
 
 

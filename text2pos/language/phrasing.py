@@ -1,10 +1,13 @@
 """Descriptions in a person's words, generated from hints, by two separate generators.
 
 ``held_out``: the evaluation's phrasings. It writes each hint (class, colour, where the
-position is relative to the object) with sentence frames and names of its own: they were
-written apart from the reader's rules and lexicon and are never used to build, tune or
-train anything, so evaluating on them measures how the reader (and the models behind it)
-generalise to phrasings they were not made for.
+position is relative to the object) with sentence frames and names of its own, written
+apart from the reader's rules and lexicon and never used to train anything or to build the
+training generator, so evaluating on them measures how the models generalise to phrasings
+they were not trained on. (The reader's rules were not tuned on it, but its misses were
+read once and some of its frames are now covered; the hand-written test set,
+``benchmarks/data/handwritten_full_test.jsonl``, measured once, is the clean measure of
+the reader.)
 
 ``training``: phrasings for development: the reader is tuned on them, and models can be
 trained on them. Its frames, names and colour words are its own lists, none shared with
