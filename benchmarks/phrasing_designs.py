@@ -38,11 +38,12 @@ from text2pos.metrics import recall_at
 from text2pos.synth import generate
 from text2pos.training import coarse, fine, pretrain
 
-OMIT = {"omit_color": 0.2, "omit_relation": 0.1}
+OMIT = {"omit_color": 0.2, "omit_relation": 0.1}  # the `best` presets'
+NO_OMIT = {"omit_color": 0.0, "omit_relation": 0.0}
 DESIGNS: dict[str, dict] = {
-    "reader": {},
+    "reader": NO_OMIT,
     "reader+omit": OMIT,
-    "raw": {"phrasing_share": 1.0},
+    "raw": {"phrasing_share": 1.0, **NO_OMIT},
     "both": {"phrasing_share": 0.5, **OMIT},
 }
 
@@ -85,7 +86,7 @@ def main() -> None:
         reader_hints, reader = free_phrasing(localizer.database, args.seed)
         if design != "raw":
             inputs["held-out, reader"] = reader_hints
-        if "phrasing_share" in settings:
+        if settings.get("phrasing_share"):
             phrasings = held_out_phrasings(localizer.database, args.seed)
             inputs["held-out, raw"] = [p.sentences for p in phrasings]
         rows = {}
