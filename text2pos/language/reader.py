@@ -361,11 +361,7 @@ def _read_sentence(
     cues = _cues(sentence, used + heading_spans)
     # A place word ("on", "at", "in") counts only right before a mention ("on the pavement").
     cues = [
-        c
-        for c in cues
-        if c.kind != "on-top"
-        or (" " in sentence[c.start : c.end].strip() or "crossing" in sentence[c.start : c.end])
-        or (_before_mention(sentence, c, mentions))
+        c for c in cues if not _is_place_word(sentence, c) or _before_mention(sentence, c, mentions)
     ]
     distances = [
         (m.start(), m.end(), _metres(m.group("value") or m.group("word"), m.group("unit")))
@@ -388,9 +384,6 @@ def _read_sentence(
     hints: list[Hint] = []
     kinds: list[str | None] = []  # the kind of cue each hint took
 
-    def m_end(j: int) -> int:
-        return mentions[j].end
-
     for i, m in enumerate(mentions):
         c = clause_of(m.start)
         here = cue_in.get(c, [])
@@ -404,21 +397,22 @@ def _read_sentence(
             and previous_end <= q.start
             and q.end <= m.start
         ]
+        last_own = max(own, key=lambda q: q.end) if own else None
         if (
-            own
+            last_own
             and hints
             and hints[-1].relation in COMPASS
-            and _is_place_word(sentence, max(own, key=lambda q: q.end))
-            and not sentence[m_end(i - 1) : max(own, key=lambda q: q.end).start].strip()
+            and _is_place_word(sentence, last_own)
+            and not sentence[previous_end : last_own.start].strip()
         ):
             # "a bus stop to my south on the pavement": where that object stands
-            own = []
+            own, last_own = [], None
         speaker = [q for q in here if q.kind in ("ego", "body", "under-me")]
         if any(q.kind == "ego" for q in speaker):
             speaker = [q for q in speaker if q.kind == "ego"]  # "behind me to the south"
         directional = [q for q in speaker if q.kind == "ego" or heading is not None]
-        if own and not (max(own, key=lambda q: q.end).kind == "none" and directional):
-            cue = max(own, key=lambda q: q.end)
+        if last_own and not (last_own.kind == "none" and directional):
+            cue = last_own
         elif speaker:
             cue = min(speaker, key=lambda q: _gap(q, m))
         elif any(q.kind == "inherit" for q in here):
@@ -533,9 +527,13 @@ def _carried(
     return None
 
 
+_PLACE_WORDS = frozenset(("on", "at", "in", "inside", "onto", "upon"))
+
+
 def _is_place_word(sentence: str, cue: _Cue) -> bool:
-    """Whether a cue is a bare place word ("on", "at", "in")."""
-    return cue.kind == "on-top" and " " not in sentence[cue.start : cue.end].strip()
+    """Whether a cue is a bare place word ("on", "at", "in"), not a phrase of place ("on
+    top of", "in the middle of", "crossing")."""
+    return cue.kind == "on-top" and sentence[cue.start : cue.end].lower() in _PLACE_WORDS
 
 
 def _before_mention(sentence: str, cue: _Cue, mentions: list[_Mention]) -> bool:

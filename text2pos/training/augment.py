@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import replace
+from functools import cache
 from typing import NamedTuple
 
 import numpy as np
@@ -80,14 +81,10 @@ def flip_centers(batch: dict[str, torch.Tensor], aug: Augmentation) -> dict[str,
     return {**batch, "center": center}
 
 
-_PARSED: dict[str, Hint] = {}
-
-
+@cache
 def _parsed(hint: str) -> Hint:
     """A template hint as read, read once."""
-    if hint not in _PARSED:
-        _PARSED[hint] = read_description(hint).hints[0]
-    return _PARSED[hint]
+    return read_description(hint).hints[0]
 
 
 def _described(h: Hint) -> Described:
