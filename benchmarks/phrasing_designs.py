@@ -83,11 +83,11 @@ def main() -> None:
         seconds = time.perf_counter() - start
         localizer = Localizer.load(data, coarse_path, fine_path, split=args.split)
         inputs = {"template": None}
-        reader_hints, reader = free_phrasing(localizer.database, args.seed)
+        phrasings = held_out_phrasings(localizer.database, args.seed)
+        reader_hints, _, reader = free_phrasing(phrasings)
         if design != "raw":
             inputs["held-out, reader"] = reader_hints
         if settings.get("phrasing_share"):
-            phrasings = held_out_phrasings(localizer.database, args.seed)
             inputs["held-out, raw"] = [p.sentences for p in phrasings]
         rows = {}
         for name, hints in inputs.items():

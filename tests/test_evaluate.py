@@ -146,7 +146,7 @@ def test_free_phrasing_rows_and_reader_accuracy(evaluation, tiny_data, tiny_mode
     summaries = json.loads(out.read_text())
     template = json.loads((evaluation / "summaries.json").read_text())
     assert summaries["recall"]["fine"] == template["recall"]["fine"]  # unchanged
-    assert {"coarse_free", "fine_free"} <= set(summaries["recall"])
+    assert {"coarse_free", "fine_free", "fine_free_as_written"} <= set(summaries["recall"])
     reader = summaries["reader"]
     assert reader["hints"] == 6 * summaries["num_queries"]
     accuracy = reader["hint_accuracy"]

@@ -9,7 +9,9 @@ Variants (recall at top-k within eps metres):
 - ``coarse``: the centre of each retrieved cell; ``fine``: the full pipeline.
 - with ``phrasing="free"`` also ``coarse_free`` and ``fine_free``: every description
   rewritten in a person's words by the held-out generator (``language.phrasing``, seeded)
-  and read back by the reader; the summary then holds the reader's accuracy per hint.
+  and read back by the reader, and ``fine_free_as_written``: the hints as the generator
+  wrote them, in the template's words (what a perfect reader would give); the summary then
+  holds the reader's accuracy per hint.
 - with ``ablations``: ``coarse_oracle`` (the ground-truth cell ranked first, then the
   model's ranking), ``fine_oracle`` (in each retrieved cell the point nearest the truth:
   what ground-truth matches and offsets give, the truth itself in a cell that holds it),
@@ -35,7 +37,7 @@ from text2pos.evaluation.report import markdown_report
 from text2pos.inputs.database import CellDatabase, description_hints, hint_positions
 from text2pos.io import save_npz, write_json, write_text
 from text2pos.language.phrasing import Phrased, held_out, reader_accuracy
-from text2pos.language.reader import read_description
+from text2pos.language.reader import Hint, read_description
 from text2pos.localize import Localizer
 from text2pos.metrics import eps_key, errors_m, match_precision_recall, recall_at
 
@@ -114,15 +116,21 @@ def held_out_phrasings(db: CellDatabase, seed: int) -> list[Phrased]:
     return out
 
 
-def free_phrasing(db: CellDatabase, seed: int) -> tuple[list[list[str] | None], dict]:
-    """Every description rewritten by the held-out generator (``language.phrasing``) and
-    read back by the reader: the hints the models get (None where the reader refused), and
-    the reader's accuracy per hint (class, colour, relation, all three) against the hints
-    as written (a colour left out is right when none is read)."""
+def free_phrasing(
+    phrasings: list[Phrased],
+) -> tuple[list[list[str] | None], list[list[str]], dict]:
+    """Held-out phrasings read back by the reader: the hints the models get (None where
+    the reader refused), the hints as written in the template's words (what a perfect
+    reader would give), and the reader's accuracy per hint (class, colour, relation, all
+    three) against the hints as written (a colour left out is right when none is read)."""
     out: list[list[str] | None] = []
+    written = [
+        [Hint(0, 0, "", c, color, relation).canonical() for c, color, relation in p.written]
+        for p in phrasings
+    ]
     right = {"class": 0, "color": 0, "relation": 0, "all": 0, "hints": 0}
     refused = 0
-    for phrased in held_out_phrasings(db, seed):
+    for phrased in phrasings:
         try:
             reading = read_description(phrased.text)
         except InputError:
@@ -135,7 +143,11 @@ def free_phrasing(db: CellDatabase, seed: int) -> tuple[list[list[str] | None], 
             right[key] += value
     total = right.pop("hints")
     accuracy = {key: value / max(total, 1) for key, value in right.items()}
-    return out, {"hint_accuracy": accuracy, "hints": total, "refused_descriptions": refused}
+    return (
+        out,
+        written,
+        {"hint_accuracy": accuracy, "hints": total, "refused_descriptions": refused},
+    )
 
 
 def ablations(
@@ -220,16 +232,18 @@ def main(
     arrays = {**predictions, **{f"{k}_error_m": v for k, v in extra_errors.items()}}
     reader = None
     if conf.phrasing == "free":
-        free_hints, reader = free_phrasing(localizer.database, conf.seed)
+        free_hints, written, reader = free_phrasing(
+            held_out_phrasings(localizer.database, conf.seed)
+        )
         free = predict(localizer, conf, free_hints)
-        extra_errors = {
+        perfect = predict(localizer, conf, written)
+        free_errors = {
             "coarse_free": free["coarse_error_m"],
             "fine_free": free["fine_error_m"],
-            **extra_errors,
+            "fine_free_as_written": perfect["fine_error_m"],
         }
-        arrays.update(
-            coarse_free_error_m=free["coarse_error_m"], fine_free_error_m=free["fine_error_m"]
-        )
+        extra_errors = {**free_errors, **extra_errors}
+        arrays.update({f"{name}_error_m": e for name, e in free_errors.items()})
     save_npz(out / "predictions.npz", **arrays)
     recall = {
         "coarse": recall_at(predictions["coarse_error_m"], conf.top_k, conf.thresholds_m),

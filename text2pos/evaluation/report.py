@@ -34,7 +34,8 @@ def markdown_report(summaries: dict) -> str:
             f"\nHeld-out phrasing (`*_free` rows): the reader got {a['all']:.2f} of "
             f"{reader['hints']} hints fully right (class {a['class']:.2f}, colour "
             f"{a['color']:.2f}, relation {a['relation']:.2f}); "
-            f"{reader['refused_descriptions']} descriptions refused."
+            f"{reader['refused_descriptions']} descriptions refused. `fine_free_as_written`: "
+            "the hints as the generator wrote them (a perfect reader)."
         )
     fine_stage = summaries.get("fine_stage")
     if fine_stage:
