@@ -157,6 +157,43 @@ def read(text, heading=None):
             "Over to the south-east, near the pavement, there's a box and a bin.",
             [("sidewalk", None, None), ("box", None, "north"), ("trash bin", None, "north")],
         ),
+        # a bare direction is seen from the speaker; "along my west side"
+        ("Just east is the road.", [("road", None, "west")]),
+        ("A crash barrier runs along my west side.", [("guard rail", None, "east")]),
+        # "beyond"/"past" before an object: in between, the way the clause says
+        (
+            "East of me, beyond some grass, I can see a pavement.",
+            [("terrain", None, "west"), ("sidewalk", None, "west")],
+        ),
+        # "behind" or "along it" at a clause's end: where the object before it is
+        (
+            "To my north is a pavement with a bollard along it, and a car park behind.",
+            [("sidewalk", None, "south"), ("smallpole", None, "south"), ("parking", None, "south")],
+        ),
+        # a direction leading the sentence beats one trailing a later statement
+        (
+            "East of me is grass, then a pavement and the road, and a bus stop to the south.",
+            [
+                ("terrain", None, "west"),
+                ("sidewalk", None, "west"),
+                ("road", None, "west"),
+                ("stop", None, "north"),
+            ],
+        ),
+        # a place word gives way to a direction about the speaker right after its object
+        ("Waiting at a bus stop just to my north.", [("stop", None, "south")]),
+        # "next to" an object located from the speaker: there too
+        (
+            "To my east is a bus stop, next to the road.",
+            [("stop", None, "west"), ("road", None, "west")],
+        ),
+        # "on the west side of the road there is": west of me
+        (
+            "On the west side of the road there is a lamp.",
+            [("road", None, "west"), ("lamp", None, "east")],
+        ),
+        # a body direction without a heading, then a compass direction for it
+        ("A building is in front of me, to the north.", [("building", None, "south")]),
         # a semicolon ends what a cue governs
         (
             "East of me is a bin; a pole is to my north.",
@@ -294,6 +331,15 @@ def test_body_directions_without_my():
     assert read("My back is to a house.", "south") == [("building", None, "south")]
     assert read("A bin is in front.", "north") == [("trash bin", None, "south")]
     assert read("A bin is on the right hand side.", "east") == [("trash bin", None, "north")]
+
+
+def test_a_back_to_the_east_is_a_heading_west():
+    reading = read_description("My back is to a house on the east. In front of me is a bin.")
+    assert reading.heading == "west"
+    assert [(h.class_name, h.relation) for h in reading.hints] == [
+        ("building", "west"),
+        ("trash bin", "east"),
+    ]
 
 
 def test_training_phrasings_are_their_own_and_read_back():

@@ -91,7 +91,7 @@ _CUES: list[tuple[str, re.Pattern]] = [
     (kind, re.compile(pattern, re.IGNORECASE))
     for kind, pattern in [
         ("ego", rf"\b(?:to\s+|on\s+|at\s+)?(?:the\s+)?{_DIR}\s+(?:of|from)\s+{_SELF}\b"),
-        ("ego", rf"\b(?:to|on|at|towards?)\s+(?:my|our)\s+{_DIR}(?:\s+side)?\b"),
+        ("ego", rf"\b(?:to|on|at|towards?|along)\s+(?:my|our)\s+{_DIR}(?:\s+side)?\b"),
         ("ego", rf"\b(?:my|our)\s+{_DIR}\b"),
         ("body", r"\b(?:to|on|at)\s+(?:my|our)\s+(left|right)(?:[\s-]+hand)?(?:\s+side)?\b"),
         ("body", rf"\b(left|right)\s+of\s+{_SELF}\b"),
@@ -116,11 +116,15 @@ _CUES: list[tuple[str, re.Pattern]] = [
         ("ego", rf"\bon\s+the\s+{_DIR}\s+side\b(?!\s+of\b)"),
         ("ego", rf"\b(?:on|at|in)\s+the\s+{_DIR}\b(?!\s+(?:of|from|side)\b)"),
         ("ego", rf"\b(?:further|farther)\s+(?:to\s+the\s+)?{_DIR}\b(?!\s+(?:of|from)\b)"),
+        # A bare direction is seen from the speaker too: "just east is the road", "a
+        # building north-west".
+        ("ego", rf"\b{_DIR}\b(?!\s+(?:of|from|side)\b)"),
         # Where the object before it is: "the pavement, and behind it a building".
         (
             "inherit",
             r"\b(?:behind|beyond|past|after|before|in\s+front\s+of|next\s+to|beside|near|by)"
-            r"\s+(?:it|them|that|those|this)\b|\bbeyond\b"
+            r"\s+(?:it|them|that|those|this)\b|\b(?:on|along|at|in)\s+(?:it|them)\b"
+            r"|\b(?:behind|beyond|past)(?=\s*(?:[,;:]|\band\b|$))"
             r"|\bfurther\s+(?:on|off|down|away|along|out)\b|\bthen\b",
         ),
         (
@@ -137,6 +141,12 @@ _CUES: list[tuple[str, re.Pattern]] = [
 _HEADING = re.compile(
     r"\b(?:i\s*'?\s*a?m\s+|we\s*'?\s*(?:re|are)\s+)?(?:facing|heading|looking|walking|going|"
     r"driving|moving)\s+(?:towards?\s+)?(?:the\s+)?(north|south|east|west)(?:wards?)?\b",
+    re.IGNORECASE,
+)
+# "My back is to the building on the east": facing west.
+_BACK_TO = re.compile(
+    r"\b(?:my|our)\s+backs?\s+(?:is\s+|are\s+)?(?:turned\s+)?(?:to|towards?|against)\b"
+    r"[^.;,]*?\b(north|south|east|west)\b",
     re.IGNORECASE,
 )
 # A heading and a verb of seeing in one sentence: what is seen lies ahead.
@@ -189,6 +199,8 @@ _FUNCTION_WORDS = frozenset(
     "what pose position currently now am".split()
 )
 _WORD = re.compile(r"[A-Za-z][A-Za-z'-]*")
+_LOCATIVE_START = re.compile(r"\s*(?:just|right|directly|immediately|over)?\s*", re.I)
+_SPEAKER = re.compile(r"\b(?:i|i'm|im|me|my|we|we're|us|our)\b", re.IGNORECASE)
 
 
 @dataclass(frozen=True)
@@ -363,6 +375,15 @@ def _read_sentence(
     cues = [
         c for c in cues if not _is_place_word(sentence, c) or _before_mention(sentence, c, mentions)
     ]
+    # "beyond the grass", "past a lawn": what lies in between, the way the clause says.
+    cues = [
+        c
+        for c in cues
+        if not (
+            sentence[c.start : c.end].lower() in ("beyond", "past")
+            and _before_mention(sentence, c, mentions)
+        )
+    ]
     distances = [
         (m.start(), m.end(), _metres(m.group("value") or m.group("word"), m.group("unit")))
         for m in _DISTANCE.finditer(sentence)
@@ -411,6 +432,13 @@ def _read_sentence(
         if any(q.kind == "ego" for q in speaker):
             speaker = [q for q in speaker if q.kind == "ego"]  # "behind me to the south"
         directional = [q for q in speaker if q.kind == "ego" or heading is not None]
+        next_start = mentions[i + 1].start if i + 1 < len(mentions) else len(sentence)
+        if (
+            last_own
+            and _is_place_word(sentence, last_own)
+            and any(m.end <= q.start < next_start for q in directional)
+        ):
+            own, last_own = [], None  # "waiting at a bus stop just to my north"
         if last_own and not (last_own.kind == "none" and directional):
             cue = last_own
         elif speaker:
@@ -419,8 +447,32 @@ def _read_sentence(
             cue = next(q for q in here if q.kind == "inherit")
         elif any(q.kind == "none" for q in here):  # "a bin right next to me"
             cue = min((q for q in here if q.kind == "none"), key=lambda q: _gap(q, m))
+        elif locative := [
+            q
+            for q in here
+            if q.kind == "compass"
+            and q.end <= m.start
+            and _LOCATIVE_START.fullmatch(sentence[: q.start])
+        ]:
+            cue = locative[0]  # "on the west side of the road there is a lamp"
         else:
             cue = _carried(cue_in, c, mentions, clause_of, m, listed)
+        if (
+            cue is not None
+            and cue is last_own
+            and cue.kind == "none"
+            and kinds
+            and kinds[-1] in ("ego", "inherit")
+            and hints[-1].relation in COMPASS
+            and not _SPEAKER.search(sentence[slice(*clauses[c])])
+        ):
+            # "a bus stop to my east, next to the road": next to the bus stop, so east too
+            cue = replace(cue, kind="inherit")
+        if cue is not None and cue.kind == "compass" and cue is not last_own:
+            if _LOCATIVE_START.fullmatch(sentence[: cue.start]):
+                # "On the west side of the road there is a lamp": west of the road, where I
+                # am, so west of me
+                cue = replace(cue, kind="ego")
         if cue is not None and cue.kind == "inherit":
             referent = (hints[-1].relation,) if hints else before
             relation = referent[0] if referent else None
@@ -455,7 +507,7 @@ def _read_sentence(
         before = [j for j, m in enumerate(mentions) if clause_of(m.start) < c]
         if cue is None or not before or hints[before[-1]].relation is not None:
             continue
-        if kinds[before[-1]] not in (None, "none"):
+        if kinds[before[-1]] not in (None, "none", "body"):  # body: no heading to turn it
             continue
         relation, warning = _relation(cue, heading)
         if relation is not None:
@@ -494,15 +546,23 @@ def _carried(
 
     def trailing(j: int) -> list[_Cue]:
         first = first_mention(j)
-        return [q for q in carried(j) if first is None or q.start > first]
+        cues = [q for q in cue_in.get(j, []) if q.kind != "on-top"]  # "... along it" too
+        cues = [q for q in cues if first is None or q.start > first]
+        # a direction before "behind it", and that before "near"
+        rank = {"inherit": 1, "none": 2}
+        best = min((rank.get(q.kind, 0) for q in cues), default=0)
+        return [q for q in cues if rank.get(q.kind, 0) == best]
+
+    def leading(j: int) -> list[_Cue]:
+        first = first_mention(j)
+        return [q for q in carried(j) if first is None or q.end <= first]
 
     j = c
     while j > 0 and listed[j - 1]:  # back to the start of the list
         j -= 1
         first = first_mention(j)
-        leading = [q for q in carried(j) if first is not None and q.end <= first]
-        if leading:
-            return leading[-1]
+        if first is not None and leading(j):
+            return leading(j)[-1]
         if carried(j):
             break
     j = c
@@ -512,10 +572,15 @@ def _carried(
             return min(trailing(j), key=lambda q: _gap(q, mention))
         if carried(j):
             break
-    later = [j for j in sorted(cue_in) if j > c and carried(j)]
+    earlier = [j for j in sorted(cue_in) if j < c and carried(j)]
+    # A direction that leads an earlier clause governs what follows it ("east of me is
+    # grass, then a pavement and the road, and a bus stop to the south-east").
+    led = [j for j in earlier if any(q.kind != "none" for q in leading(j))]
+    if led:
+        return [q for q in leading(led[-1]) if q.kind != "none"][-1]
+    later = [j for j in sorted(cue_in) if j > c and (carried(j) or trailing(j))]
     if later and trailing(later[0]):
         return min(trailing(later[0]), key=lambda q: _gap(q, mention))
-    earlier = [j for j in sorted(cue_in) if j < c and carried(j)]
     directional = [j for j in earlier if any(q.kind != "none" for q in carried(j))]
     if directional:  # "to the east, near the pavement, there's a bin": east
         return min(
@@ -580,6 +645,7 @@ def read_description(text: str, heading: str | None = None) -> Reading:
     if len(sentences) > MAX_SENTENCES:
         raise InputError(f"description: {len(sentences)} sentences, at most {MAX_SENTENCES}")
     stated = [m.group(1).lower() for m in _HEADING.finditer(text)]
+    stated += [OPPOSITE[m.group(1).lower()] for m in _BACK_TO.finditer(text)]
     warnings = []
     if stated:
         if heading is not None and stated[-1] != heading:
