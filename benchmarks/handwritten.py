@@ -5,7 +5,12 @@ split (seed 0), each described as a person standing there would (written from th
 around the position: their classes, colours and where they lie, not by rewording the
 template hints), with the hints a perfect reader would take from each description: the
 span of each mention, its class, colour (None when not said) and the relation of the
-position to it (None when the sentence gives no direction).
+position to it (None when the sentence gives no direction). Conventions: "on", "in",
+"at", "right at", "at the edge of" and "under" a tree are on-top (within reach, as the
+dataset's on-top is anything within 1.5 m); "next to", "beside", "by" and "near" give no
+direction; a diagonal ("north-east of me") is its first compass point.
+
+``benchmarks/data/handwritten_full_dev.jsonl``: 180 more, the reader was tuned on them.
 
 Printed and written to JSON: the reader's per-hint accuracy (a hint is matched to the
 read hint whose span overlaps its own; none: wrong), refusals, and fine-stage localization

@@ -194,6 +194,46 @@ def read(text, heading=None):
         ),
         # a body direction without a heading, then a compass direction for it
         ("A building is in front of me, to the north.", [("building", None, "south")]),
+        # under a tree: in its footprint; "eastwards"; "where X meets Y"
+        (
+            "I'm on the pavement under a tree.",
+            [("sidewalk", None, "on-top"), ("vegetation", None, "on-top")],
+        ),
+        ("Eastwards there is a bin.", [("trash bin", None, "west")]),
+        (
+            "I'm where the footpath meets a car park.",
+            [("sidewalk", None, "on-top"), ("parking", None, "on-top")],
+        ),
+        # what is seen looking a way, and what is behind it
+        (
+            "Looking west I see a pavement and the road behind.",
+            [("sidewalk", None, "east"), ("road", None, "east")],
+        ),
+        # "on its far side": where the object before it is
+        (
+            "The road is just north of me; on its far side there's a sign.",
+            [("road", None, "south"), ("traffic sign", None, "south")],
+        ),
+        # a list item takes the cue before the item it follows
+        (
+            "Across the road on the west there's a pavement and bushes.",
+            [("road", None, "east"), ("sidewalk", None, "east"), ("vegetation", None, "east")],
+        ),
+        # "along" about the next object; "then" reaches over the list
+        (
+            "East of me is a pavement, then a wall and a bollard along the road.",
+            [
+                ("sidewalk", None, "west"),
+                ("wall", None, "west"),
+                ("smallpole", None, "west"),
+                ("road", None, "west"),
+            ],
+        ),
+        # a clause that only gives a direction beats one carried from another clause
+        (
+            "To the west is a bin, and another bin, a black one, further north.",
+            [("trash bin", None, "east"), ("trash bin", None, "south")],
+        ),
         # a semicolon ends what a cue governs
         (
             "East of me is a bin; a pole is to my north.",
@@ -340,6 +380,9 @@ def test_a_back_to_the_east_is_a_heading_west():
         ("building", "west"),
         ("trash bin", "east"),
     ]
+    reading = read_description("My back is to a wall, five metres behind me to the north.")
+    assert reading.heading == "south"
+    assert [(h.class_name, h.relation) for h in reading.hints] == [("wall", "south")]
 
 
 def test_training_phrasings_are_their_own_and_read_back():

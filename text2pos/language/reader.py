@@ -104,6 +104,8 @@ _CUES: list[tuple[str, re.Pattern]] = [
         ("body", r"\b(?:at|to)\s+(?:my|our)\s+(back)\b"),
         ("body", r"\b(?:my|our)\s+(back)s?\s+(?:is|are)\s+(?:to|against|towards?)\b"),
         ("on-top", r"\bon[\s-]top\s+of\b"),
+        # "where the footpath meets a car park": on both
+        ("on-top", r"\bwhere\b(?=[^.,;]*\b(?:meets?|joins?)\b)|\b(?:meets?|joins?)\b"),
         ("on-top", r"\b(?:in|at)\s+the\s+(?:middle|centre|center)\s+of\b"),
         ("on-top", r"\b(?:at|on|in)\s+the\s+(?:edge|entrance|end|corner)\s+of\b|\bcrossing\b"),
         ("on-top", r"\b(?:walking|driving|cycling|going|running)\s+(?:along|down|up)\b"),
@@ -118,13 +120,14 @@ _CUES: list[tuple[str, re.Pattern]] = [
         ("ego", rf"\b(?:further|farther)\s+(?:to\s+the\s+)?{_DIR}\b(?!\s+(?:of|from)\b)"),
         # A bare direction is seen from the speaker too: "just east is the road", "a
         # building north-west".
-        ("ego", rf"\b{_DIR}\b(?!\s+(?:of|from|side)\b)"),
+        ("ego", rf"\b{_DIR}(?:wards?)?\b(?!\s+(?:of|from|side)\b)"),
         # Where the object before it is: "the pavement, and behind it a building".
         (
             "inherit",
             r"\b(?:behind|beyond|past|after|before|in\s+front\s+of|next\s+to|beside|near|by)"
             r"\s+(?:it|them|that|those|this)\b|\b(?:on|along|at|in)\s+(?:it|them)\b"
             r"|\b(?:behind|beyond|past)(?=\s*(?:[,;:]|\band\b|$))"
+            r"|\bon\s+(?:its|their|the)\s+(?:far|other)\s+side\b(?!\s+of\b)"
             r"|\bfurther\s+(?:on|off|down|away|along|out)\b|\bthen\b",
         ),
         (
@@ -132,7 +135,7 @@ _CUES: list[tuple[str, re.Pattern]] = [
             r"\b(?:next\s+to|near(?:by)?|beside|besides|by|close\s+(?:to|by)"
             r"|around(?!\s+(?:\d|a\s+few\b|one\b|two\b|three\b|four\b|five\b|ten\b))|between"
             r"|among|alongside|along|opposite|across\s+from|in\s+front\s+of|behind"
-            r"|(?:to\s+the\s+)?(?:left|right)\s+of|facing|past|beyond|under|beneath|below"
+            r"|(?:to\s+the\s+)?(?:left|right)\s+of|facing|past|beyond|under|beneath|underneath|below"
             r"|above)\b",
         ),
         ("on-top", r"\b(?:on|at|in|inside|onto|upon)\b"),
@@ -146,7 +149,7 @@ _HEADING = re.compile(
 # "My back is to the building on the east": facing west.
 _BACK_TO = re.compile(
     r"\b(?:my|our)\s+backs?\s+(?:is\s+|are\s+)?(?:turned\s+)?(?:to|towards?|against)\b"
-    r"[^.;,]*?\b(north|south|east|west)\b",
+    r"(?:(?!\band\b)[^.;])*?\b(north|south|east|west)\b",
     re.IGNORECASE,
 )
 # A heading and a verb of seeing in one sentence: what is seen lies ahead.
@@ -199,6 +202,8 @@ _FUNCTION_WORDS = frozenset(
     "what pose position currently now am".split()
 )
 _WORD = re.compile(r"[A-Za-z][A-Za-z'-]*")
+_UNDER = frozenset(("under", "beneath", "underneath"))
+_OVERHEAD = frozenset(("vegetation", "bridge", "tunnel"))  # what one stands under
 _LOCATIVE_START = re.compile(r"\s*(?:just|right|directly|immediately|over)?\s*", re.I)
 _SPEAKER = re.compile(r"\b(?:i|i'm|im|me|my|we|we're|us|our)\b", re.IGNORECASE)
 
@@ -404,6 +409,7 @@ def _read_sentence(
         cue_in.setdefault(clause_of(cue.start), []).append(cue)
     hints: list[Hint] = []
     kinds: list[str | None] = []  # the kind of cue each hint took
+    elsewhere: list[bool] = []  # whether that cue stands in another clause
 
     for i, m in enumerate(mentions):
         c = clause_of(m.start)
@@ -445,8 +451,13 @@ def _read_sentence(
             cue = min(speaker, key=lambda q: _gap(q, m))
         elif any(q.kind == "inherit" for q in here):
             cue = next(q for q in here if q.kind == "inherit")
-        elif any(q.kind == "none" for q in here):  # "a bin right next to me"
-            cue = min((q for q in here if q.kind == "none"), key=lambda q: _gap(q, m))
+        elif nearby := [
+            q
+            for q in here
+            if q.kind == "none"
+            and not (q.start >= m.end and _before_mention(sentence, q, mentions[i + 1 :]))
+        ]:  # "a bin right next to me", not the "along" of "a bollard along the road"
+            cue = min(nearby, key=lambda q: _gap(q, m))
         elif locative := [
             q
             for q in here
@@ -468,6 +479,10 @@ def _read_sentence(
         ):
             # "a bus stop to my east, next to the road": next to the bus stop, so east too
             cue = replace(cue, kind="inherit")
+        class_name = _PHRASES[m.name.lower()]
+        cue_words = sentence[cue.start : cue.end].lower() if cue is not None else ""
+        if cue is last_own and cue_words in _UNDER and class_name in _OVERHEAD:
+            cue = replace(cue, kind="on-top")  # "under a tree": in its footprint
         if cue is not None and cue.kind == "compass" and cue is not last_own:
             if _LOCATIVE_START.fullmatch(sentence[: cue.start]):
                 # "On the west side of the road there is a lamp": west of the road, where I
@@ -479,7 +494,10 @@ def _read_sentence(
             warning = None if referent else "no direction given"
         else:
             relation, warning = _relation(cue, heading)
-        if relation is None and looking and (cue is None or cue.kind == "none"):
+        if looking and (
+            (relation is None and (cue is None or cue.kind == "none"))
+            or (cue is not None and cue.kind == "inherit" and not hints)
+        ):
             # "Looking east, I see a bin (right next to me)": the bin lies east.
             relation, warning = OPPOSITE[looking], None
         near = [d for d in distances if clause_of(d[0]) == c]
@@ -490,7 +508,7 @@ def _read_sentence(
                 start=m.start,
                 end=m.end,
                 text=sentence[m.start : m.end],
-                class_name=_PHRASES[m.name.lower()],
+                class_name=class_name,
                 color=color,
                 relation=relation,
                 distance_m=distance,
@@ -498,16 +516,23 @@ def _read_sentence(
             )
         )
         kinds.append(None if cue is None else cue.kind)
-    # A clause that gives a direction and names nothing ("..., which is to my north") says
-    # where the object before it is, if that one had no direction.
+        elsewhere.append(cue is not None and clause_of(cue.start) != c)
+    # A clause that gives a direction and names nothing ("..., which is to my north",
+    # "another light, a black one, further north") says where the object before it is, if
+    # that one had no direction or one from another clause.
     for c, clause_cues in cue_in.items():
         if any(clause_of(m.start) == c for m in mentions):
             continue
         cue = next((q for q in clause_cues if q.kind in ("ego", "compass", "body")), None)
         before = [j for j, m in enumerate(mentions) if clause_of(m.start) < c]
-        if cue is None or not before or hints[before[-1]].relation is not None:
+        if cue is None or not before:
             continue
-        if kinds[before[-1]] not in (None, "none", "body"):  # body: no heading to turn it
+        own = hints[before[-1]].relation is not None or kinds[before[-1]] not in (
+            None,
+            "none",
+            "body",  # body: no heading to turn it
+        )
+        if own and not elsewhere[before[-1]]:
             continue
         relation, warning = _relation(cue, heading)
         if relation is not None:
@@ -560,9 +585,14 @@ def _carried(
     j = c
     while j > 0 and listed[j - 1]:  # back to the start of the list
         j -= 1
-        first = first_mention(j)
-        if first is not None and leading(j):
-            return leading(j)[-1]
+        last = max((m.start for m in mentions if clause_of(m.start) == j), default=None)
+        before_item = [
+            q
+            for q in cue_in.get(j, [])
+            if q.kind != "on-top" and last is not None and q.end <= last
+        ]
+        if before_item:  # "on the west there's a pavement and bushes"
+            return before_item[-1]
         if carried(j):
             break
     j = c
