@@ -234,6 +234,30 @@ def read(text, heading=None):
             "To the west is a bin, and another bin, a black one, further north.",
             [("trash bin", None, "east"), ("trash bin", None, "south")],
         ),
+        # a sentence that only names a thing says where one is; more places
+        ("Dark green road.", [("road", "dark-green", "on-top")]),
+        ("Middle of a green road.", [("road", "green", "on-top")]),
+        ("Green parking lot under me.", [("parking", "green", "on-top")]),
+        ("I'm at the entrance to a car park.", [("parking", None, "on-top")]),
+        # "one ..." after a plural is about one of them, not the plural
+        (
+            "I'm between two lamps, one to the north and one to the south.",
+            [("lamp", None, None)],
+        ),
+        # where an object located from the speaker stands
+        (
+            "A building stands two metres east of me, on dark grey ground.",
+            [("building", None, "west"), ("terrain", "dark-gray", "west")],
+        ),
+        # "past it" gives way to a direction in its clause; "across it"
+        (
+            "There is a wall to my north. Past it to the east is a pole.",
+            [("wall", None, "south"), ("pole", None, "west")],
+        ),
+        (
+            "The road is two metres east; across it is a bin.",
+            [("road", None, "west"), ("trash bin", None, "west")],
+        ),
         # a semicolon ends what a cue governs
         (
             "East of me is a bin; a pole is to my north.",
@@ -379,6 +403,12 @@ def test_a_back_to_the_east_is_a_heading_west():
     assert [(h.class_name, h.relation) for h in reading.hints] == [
         ("building", "west"),
         ("trash bin", "east"),
+    ]
+    reading = read_description("Behind me, to the north, is a bin. A pole is ahead.")
+    assert reading.heading == "south"
+    assert [(h.class_name, h.relation) for h in reading.hints] == [
+        ("trash bin", "south"),
+        ("pole", "north"),
     ]
     reading = read_description("My back is to a wall, five metres behind me to the north.")
     assert reading.heading == "south"

@@ -95,7 +95,11 @@ _CUES: list[tuple[str, re.Pattern]] = [
         ("ego", rf"\b(?:my|our)\s+{_DIR}\b"),
         ("body", r"\b(?:to|on|at)\s+(?:my|our)\s+(left|right)(?:[\s-]+hand)?(?:\s+side)?\b"),
         ("body", rf"\b(left|right)\s+of\s+{_SELF}\b"),
-        ("under-me", r"\b(?:under|beneath)\s+(?:my|our)\s+feet\b|\bunderfoot\b"),
+        (
+            "under-me",
+            r"\b(?:under|beneath|below)\s+(?:my|our)\s+feet\b|\bunderfoot\b"
+            r"|\b(?:under|beneath|below)\s+(?:me|us)\b",
+        ),
         ("body", rf"\b(?:in\s+)?(front)\s+of\s+{_SELF}\b"),
         ("body", r"\b(?:on|to)\s+the\s+(left|right)(?:[\s-]+hand)?(?:\s+side)?\b(?!\s+of\b)"),
         ("body", r"\bin\s+(front)\b(?!\s+of\b)"),
@@ -106,8 +110,11 @@ _CUES: list[tuple[str, re.Pattern]] = [
         ("on-top", r"\bon[\s-]top\s+of\b"),
         # "where the footpath meets a car park": on both
         ("on-top", r"\bwhere\b(?=[^.,;]*\b(?:meets?|joins?)\b)|\b(?:meets?|joins?)\b"),
-        ("on-top", r"\b(?:in|at)\s+the\s+(?:middle|centre|center)\s+of\b"),
-        ("on-top", r"\b(?:at|on|in)\s+the\s+(?:edge|entrance|end|corner)\s+of\b|\bcrossing\b"),
+        ("on-top", r"\b(?:(?:in|at)\s+the\s+)?(?:middle|centre|center)\s+of\b"),
+        (
+            "on-top",
+            r"\b(?:at|on|in)\s+the\s+(?:edge|entrance|end|corner)\s+(?:of|to)\b|\bcrossing\b",
+        ),
         ("on-top", r"\b(?:walking|driving|cycling|going|running)\s+(?:along|down|up)\b"),
         ("compass", rf"\b(?:on\s+the\s+)?{_DIR}(?:\s+side)?\s+(?:of|from)\b"),
         ("compass", rf"\bto\s+the\s+{_DIR}\s+of\b"),
@@ -124,7 +131,7 @@ _CUES: list[tuple[str, re.Pattern]] = [
         # Where the object before it is: "the pavement, and behind it a building".
         (
             "inherit",
-            r"\b(?:behind|beyond|past|after|before|in\s+front\s+of|next\s+to|beside|near|by)"
+            r"\b(?:behind|beyond|past|after|before|across|in\s+front\s+of|next\s+to|beside|near|by)"
             r"\s+(?:it|them|that|those|this)\b|\b(?:on|along|at|in)\s+(?:it|them)\b"
             r"|\b(?:behind|beyond|past)(?=\s*(?:[,;:]|\band\b|$))"
             r"|\bon\s+(?:its|their|the)\s+(?:far|other)\s+side\b(?!\s+of\b)"
@@ -150,6 +157,11 @@ _HEADING = re.compile(
 _BACK_TO = re.compile(
     r"\b(?:my|our)\s+backs?\s+(?:is\s+|are\s+)?(?:turned\s+)?(?:to|towards?|against)\b"
     r"(?:(?!\band\b)[^.;])*?\b(north|south|east|west)\b",
+    re.IGNORECASE,
+)
+# "Behind me, to the south, ...": facing north.
+_BEHIND_ME = re.compile(
+    r"\bbehind\s+(?:me|us),?\s+(?:to|on|towards?)\s+the\s+(north|south|east|west)\b(?![\s-]*(?:east|west))",
     re.IGNORECASE,
 )
 # A heading and a verb of seeing in one sentence: what is seen lies ahead.
@@ -205,6 +217,8 @@ _WORD = re.compile(r"[A-Za-z][A-Za-z'-]*")
 _UNDER = frozenset(("under", "beneath", "underneath"))
 _OVERHEAD = frozenset(("vegetation", "bridge", "tunnel"))  # what one stands under
 _LOCATIVE_START = re.compile(r"\s*(?:just|right|directly|immediately|over)?\s*", re.I)
+_NAMING_ONLY = re.compile(r"[\s,.!]*(?:(?:a|an|the|some|just)\s+)?[\s,.!]*", re.IGNORECASE)
+_SUBJECT = re.compile(r"\b(?:i|i'm|im|we|we're|my\s+feet)\b", re.IGNORECASE)
 _SPEAKER = re.compile(r"\b(?:i|i'm|im|me|my|we|we're|us|our)\b", re.IGNORECASE)
 
 
@@ -430,7 +444,14 @@ def _read_sentence(
             and hints
             and hints[-1].relation in COMPASS
             and _is_place_word(sentence, last_own)
-            and not sentence[previous_end : last_own.start].strip()
+            and (
+                not sentence[previous_end : last_own.start].strip()
+                or (
+                    kinds[-1] == "ego"
+                    and not _SUBJECT.search(sentence[: last_own.start])
+                    and not re.search(r"\band\b", sentence[previous_end : last_own.start], re.I)
+                )
+            )
         ):
             # "a bus stop to my south on the pavement": where that object stands
             own, last_own = [], None
@@ -445,7 +466,7 @@ def _read_sentence(
             and any(m.end <= q.start < next_start for q in directional)
         ):
             own, last_own = [], None  # "waiting at a bus stop just to my north"
-        if last_own and not (last_own.kind == "none" and directional):
+        if last_own and not (last_own.kind in ("none", "inherit") and directional):
             cue = last_own
         elif speaker:
             cue = min(speaker, key=lambda q: _gap(q, m))
@@ -525,8 +546,8 @@ def _read_sentence(
             continue
         cue = next((q for q in clause_cues if q.kind in ("ego", "compass", "body")), None)
         before = [j for j, m in enumerate(mentions) if clause_of(m.start) < c]
-        if cue is None or not before:
-            continue
+        if cue is None or not before or re.search(r"\bone\b", sentence[slice(*clauses[c])], re.I):
+            continue  # "two lamps, one to the north and one to the south": about neither
         own = hints[before[-1]].relation is not None or kinds[before[-1]] not in (
             None,
             "none",
@@ -545,6 +566,14 @@ def _read_sentence(
         if w.group(0).lower() not in _FUNCTION_WORDS
         and not any(a <= w.start() < b for a, b in consumed)
     ]
+    if (
+        len(hints) == 1
+        and not cues
+        and not distances
+        and _NAMING_ONLY.fullmatch(sentence[: mentions[0].start] + sentence[mentions[0].end :])
+    ):
+        # A sentence that only names a thing ("Dark green road.") says where one is.
+        hints[0] = replace(hints[0], relation="on-top", warning=None)
     return tuple(hints), tuple(skipped)
 
 
@@ -592,7 +621,7 @@ def _carried(
             if q.kind != "on-top" and last is not None and q.end <= last
         ]
         if before_item:  # "on the west there's a pavement and bushes"
-            return before_item[-1]
+            return max(before_item, key=lambda q: (q.kind != "none", q.end))
         if carried(j):
             break
     j = c
@@ -676,6 +705,7 @@ def read_description(text: str, heading: str | None = None) -> Reading:
         raise InputError(f"description: {len(sentences)} sentences, at most {MAX_SENTENCES}")
     stated = [m.group(1).lower() for m in _HEADING.finditer(text)]
     stated += [OPPOSITE[m.group(1).lower()] for m in _BACK_TO.finditer(text)]
+    stated += [OPPOSITE[m.group(1).lower()] for m in _BEHIND_ME.finditer(text)]
     warnings = []
     if stated:
         if heading is not None and stated[-1] != heading:
