@@ -42,6 +42,21 @@ def test_cell_encoders_ignore_order_and_padding(encoder):
     torch.testing.assert_close(encoder(garbage, mask), out, atol=1e-5, rtol=1e-5)
 
 
+@pytest.mark.parametrize("instances", [6, 7])
+def test_edgeconv_cell_is_the_same_in_any_batch(instances):
+    # k=8 neighbours, fewer real instances: padding rows must never be neighbours.
+    torch.manual_seed(0)
+    encoder = EdgeConvCellEncoder(16, k=8).eval()
+    cell = torch.randn(1, instances, 16)
+    alone = encoder(cell, torch.ones(1, instances, dtype=torch.bool))
+    for padding, fill in ((3, 0.0), (9, 5.0), (9, -50.0)):
+        other = torch.randn(1, instances + padding, 16)  # a bigger cell beside it
+        x = torch.cat([torch.cat([cell, torch.full((1, padding, 16), fill)], 1), other])
+        mask = torch.ones(2, instances + padding, dtype=torch.bool)
+        mask[0, instances:] = False
+        torch.testing.assert_close(encoder(x, mask)[:1], alone, atol=1e-5, rtol=1e-5)
+
+
 def test_text_encoders():
     vocab = build_vocabulary(
         ["The pose is west of a gray pole.", "The pose is on-top of a black box."]

@@ -23,7 +23,9 @@ from text2pos.models.text import LSTMTextEncoder, SentenceHintEncoder
 
 class EdgeConvCellEncoder(nn.Module):
     """EdgeConv (Wang et al., TOG 2019): h_i = max_j MLP([x_i, x_j - x_i]) over the k nearest
-    instances j in embedding space, then max pooling over the cell's instances."""
+    instances j in embedding space, then max pooling over the cell's instances. A cell with
+    fewer than k instances takes all of them: padding rows are never neighbours, so a cell's
+    embedding does not depend on the batch it is in."""
 
     def __init__(self, dim: int, k: int = 8) -> None:
         super().__init__()
@@ -33,9 +35,12 @@ class EdgeConvCellEncoder(nn.Module):
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """x (B, N, D) instance embeddings, mask (B, N) True for real instances -> (B, D)."""
-        neighbors = gather(x, knn(x, self.k, mask))  # (B, N, k, D)
+        idx = knn(x, self.k, mask)  # (B, N, k)
+        neighbors = gather(x, idx)  # (B, N, k, D)
+        real = torch.gather(mask, 1, idx.flatten(1)).view_as(idx)  # (B, N, k)
         center = x[:, :, None].expand_as(neighbors)
-        h = self.edge(torch.cat([center, neighbors - center], dim=-1)).max(dim=2).values
+        h = self.edge(torch.cat([center, neighbors - center], dim=-1))
+        h = h.masked_fill(~real[..., None], float("-inf")).max(dim=2).values
         h = h.masked_fill(~mask[..., None], float("-inf")).max(dim=1).values
         return self.out(h)
 
