@@ -38,8 +38,11 @@ class Run(NamedTuple):
 
 
 def seed_everything(seed: int, rank: int = 0) -> np.random.Generator:
-    """Seed torch and return this rank's numpy generator."""
+    """Seed torch, choose its deterministic kernels (the same seed and thread count give the
+    same checkpoint) and return this rank's numpy generator."""
+    os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")  # deterministic cuBLAS
     torch.manual_seed(seed)
+    torch.use_deterministic_algorithms(True, warn_only=True)
     return np.random.default_rng([seed, rank])
 
 
