@@ -232,7 +232,7 @@ def read(text, heading=None):
         # a clause that only gives a direction beats one carried from another clause
         (
             "To the west is a bin, and another bin, a black one, further north.",
-            [("trash bin", None, "east"), ("trash bin", None, "south")],
+            [("trash bin", None, "east"), ("trash bin", "black", "south")],
         ),
         # a sentence that only names a thing says where one is; more places
         ("Dark green road.", [("road", "dark-green", "on-top")]),
@@ -257,6 +257,14 @@ def read(text, heading=None):
         (
             "The road is two metres east; across it is a bin.",
             [("road", None, "west"), ("trash bin", None, "west")],
+        ),
+        # a colour said apart from its object
+        ("Another bus stop, a dark grey one, is to my south.", [("stop", "dark-gray", "north")]),
+        ("Bollards, both dark green, stand to my south.", [("smallpole", "dark-green", "north")]),
+        ("The sidewalk on the south side is dark grey.", [("sidewalk", "dark-gray", "north")]),
+        (
+            "Two bins, a grey one and a black one, to my north.",
+            [("trash bin", None, "south")],
         ),
         # a semicolon ends what a cue governs
         (

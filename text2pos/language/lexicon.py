@@ -313,17 +313,18 @@ def plural(word: str) -> str:
     return f"{head} {last}" if head else last
 
 
-def class_phrases() -> dict[str, str]:
-    """Every name (singular and plural, and the class names themselves) -> its class."""
+def class_phrases(plurals: bool = True) -> dict[str, str]:
+    """Every name (singular and, with ``plurals``, plural; and the class names themselves)
+    -> its class."""
     phrases: dict[str, str] = {}
     for name in CLASS_NAMES[1:]:
         phrases[name] = name
-        phrases[plural(name)] = name
     for name, words in CLASS_WORDS.items():
         for word in words:
             phrases.setdefault(word, name)
-            phrases.setdefault(plural(word), name)
             if " " in word:  # "lamp post" also as "lamp-post"
                 phrases.setdefault(word.replace(" ", "-"), name)
-                phrases.setdefault(plural(word).replace(" ", "-"), name)
+    if plurals:
+        for word, name in list(phrases.items()):
+            phrases.setdefault(plural(word), name)
     return phrases

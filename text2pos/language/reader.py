@@ -45,6 +45,7 @@ OPPOSITE = {"north": "south", "south": "north", "east": "west", "west": "east"}
 EXAMPLE = "There is a grey lamp post to my left and I'm standing on the pavement, facing north."
 
 _PHRASES = class_phrases()
+_SINGULAR = frozenset(class_phrases(plurals=False))
 _CLASS = "|".join(re.escape(p) for p in sorted(_PHRASES, key=len, reverse=True))
 _COLOR_WORD = (
     r"(?:"
@@ -62,7 +63,10 @@ _NOT_MODIFIER = (
     r"|left|right|front|back|ahead|of|which|where|while|than|then|just|some|two|three|few)"
 )
 # "a row of", "a patch of": a mention's class is the name after them.
-_QUANTITY = r"(?:row|line|set|group|pair|clump|cluster|bunch|stand|patch|strip|stretch|lots?)\s+of"
+_QUANTITY = (
+    r"(?:row|line|set|group|pair|clump|cluster|bunch|stand|patch|strip|stretch|bit|piece|area"
+    r"|expanse|lots?)\s+of"
+)
 _NOUN_PHRASE_START = re.compile(
     rf"(?:(?:the|a|an|some|this|that)\s*)?(?:(?:{_QUANTITY}|(?!{_NOT_MODIFIER}\b)[a-z][a-z'-]*)\s*){{0,2}}"
 )
@@ -77,6 +81,17 @@ _MENTION = re.compile(
     rf"\b(?P<name>{_CLASS})\b",
     re.IGNORECASE,
 )
+_COLOR_PHRASE = (
+    rf"(?:(?P<modifier>{_MODIFIER})[\s-]+)?(?P<color1>{_COLOR_WORD})"
+    rf"(?:(?:\s*-\s*|\s+)(?P<color2>{_COLOR_WORD}))?"
+)
+# A colour said apart from its object: "a bus stop, a dark grey one", "bollards, both
+# green", "the sidewalk on the south side is dark grey".
+_COLOR_APART = [
+    re.compile(rf"^\s*(?:a|an|the)\s+{_COLOR_PHRASE}\s+one\b", re.IGNORECASE),
+    re.compile(rf"^\s*(?:both|all)\s+{_COLOR_PHRASE}\s*$", re.IGNORECASE),
+    re.compile(rf"\b(?:is|are)\s+(?:all\s+|both\s+)?{_COLOR_PHRASE}\s*[.!]?\s*$", re.IGNORECASE),
+]
 _DIR = r"((?:north|south|east|west)(?:ern)?(?:[\s-]?(?:north|south|east|west)(?:ern)?)?)"
 _SELF = (
     r"(?:me|us|the\s+pose|(?:my|our|the)\s+(?:position|location|spot|place)|here"
@@ -558,6 +573,26 @@ def _read_sentence(
         relation, warning = _relation(cue, heading)
         if relation is not None:
             hints[before[-1]] = replace(hints[before[-1]], relation=relation, warning=warning)
+    for c, (a, b) in enumerate(clauses):
+        for pattern in _COLOR_APART:
+            found = pattern.search(sentence[a:b])
+            if not found:
+                continue
+            if pattern is _COLOR_APART[2]:  # "the sidewalk ... is dark grey": its subject
+                subject = [j for j, m in enumerate(mentions) if clause_of(m.start) == c]
+                j = subject[0] if len(subject) == 1 else None
+            else:  # "a bus stop, a dark grey one", "bollards, both green": the one before
+                before = [j for j, m in enumerate(mentions) if m.end <= a]
+                one = pattern is _COLOR_APART[0]
+                singular = bool(before) and mentions[before[-1]].name.lower() in _SINGULAR
+                j = before[-1] if before and (singular or not one) else None
+            if j is None or hints[j].color is not None:
+                continue
+            colors = [g for g in (found.group("color1"), found.group("color2")) if g]
+            modifier = found.group("modifier").lower() if found.group("modifier") else None
+            hints[j] = replace(hints[j], color=color_of(modifier, colors))
+            used.append((a + found.start(), a + found.end()))
+            break
     consumed = used + heading_spans + [(c.start, c.end) for c in cues]
     consumed += [(a, b) for a, b, _ in distances]
     skipped = [
