@@ -31,7 +31,7 @@ def test_results_are_written_whole(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize(
-    "name, size", [("handwritten_full_dev.jsonl", 120), ("handwritten_full_test.jsonl", 60)]
+    "name, size", [("handwritten_full_dev.jsonl", 300), ("handwritten_full_test.jsonl", 60)]
 )
 def test_hand_written_sets_are_well_formed(name, size, monkeypatch):
     """Every annotated hint names its span in the description, a known class and colour and
@@ -60,3 +60,14 @@ def test_hand_written_sets_are_well_formed(name, size, monkeypatch):
         counts = score_reading(item, perfect)
         assert counts["all"] == counts["hints"] == len(item["hints"])
         assert score_reading(item, [])["all"] == 0
+
+
+def test_hand_written_test_positions_are_not_in_dev(monkeypatch):
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    from handwritten import load
+
+    dev, test = (
+        {(i["scene"], i["pose_index"]) for i in load(BENCHMARKS / "data" / name)}
+        for name in ("handwritten_full_dev.jsonl", "handwritten_full_test.jsonl")
+    )
+    assert not dev & test

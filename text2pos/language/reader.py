@@ -24,7 +24,6 @@ The template of KITTI360Pose ("The pose is west of a gray pole.") is one case of
 from __future__ import annotations
 
 import re
-from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
@@ -388,6 +387,62 @@ def _clauses(sentence: str) -> list[tuple[int, int]]:
     return bounds
 
 
+@dataclass
+class _Parse:
+    """A sentence cut up: its mentions, relation cues (by clause), distances and clauses."""
+
+    sentence: str
+    mentions: list[_Mention]
+    cues: list[_Cue]
+    heading_spans: list[tuple[int, int]]
+    looking: str | None  # the way the speaker looks while seeing ("looking east, I see")
+    distances: list[tuple[int, int, float]]
+    clauses: list[tuple[int, int]]
+    listed: list[bool]  # clauses i and i + 1 are items of one list, joined by a bare "and"
+    cue_in: dict[int, list[_Cue]]
+
+    def clause_of(self, position: int) -> int:
+        return next(i for i, (a, b) in enumerate(self.clauses) if position <= b)
+
+    def clause_text(self, c: int) -> str:
+        return self.sentence[slice(*self.clauses[c])]
+
+
+def _parse(sentence: str) -> _Parse:
+    mentions = _mentions(sentence)
+    heading_spans = [(m.start(), m.end()) for m in _HEADING.finditer(sentence)]
+    looking = None
+    for m in _LOOKING.finditer(sentence):
+        if m.group(0).lower().startswith("looking") or _PERCEPTION.search(sentence):
+            looking = m.group(1).lower()
+            break
+    cues = _cues(sentence, [(m.start, m.end) for m in mentions] + heading_spans)
+    # A place word ("on", "at", "in") counts only right before a mention ("on the pavement");
+    # "beyond the grass", "past a lawn" say what lies in between, the way the clause says.
+    cues = [
+        c for c in cues if not _is_place_word(sentence, c) or _before_mention(sentence, c, mentions)
+    ]
+    cues = [
+        c
+        for c in cues
+        if sentence[c.start : c.end].lower() not in ("beyond", "past")
+        or not _before_mention(sentence, c, mentions)
+    ]
+    distances = [
+        (m.start(), m.end(), _metres(m.group("value") or m.group("word"), m.group("unit")))
+        for m in _DISTANCE.finditer(sentence)
+    ]
+    clauses = _clauses(sentence)
+    listed = [  # ", and" starts a new clause, a bare "and" continues a list
+        re.fullmatch(r"\s*and\s*", sentence[a[1] : b[0]], re.IGNORECASE) is not None
+        for a, b in zip(clauses, clauses[1:])
+    ]
+    parse = _Parse(sentence, mentions, cues, heading_spans, looking, distances, clauses, listed, {})
+    for cue in cues:
+        parse.cue_in.setdefault(parse.clause_of(cue.start), []).append(cue)
+    return parse
+
+
 @lru_cache(maxsize=4096)
 def _read_sentence(
     sentence: str, heading: str | None, before: tuple[str | None] | None
@@ -396,236 +451,212 @@ def _read_sentence(
     relation of the last hint of the sentences before it, if any (what "behind it" refers
     to at a sentence's start). Cached: descriptions repeat sentences ("I'm on the
     pavement.", every template hint), and reading one costs about 0.2 ms."""
-    mentions = _mentions(sentence)
-    used = [(m.start, m.end) for m in mentions]
-    heading_spans = [(m.start(), m.end()) for m in _HEADING.finditer(sentence)]
-    looking = None
-    for m in _LOOKING.finditer(sentence):
-        if m.group(0).lower().startswith("looking") or _PERCEPTION.search(sentence):
-            looking = m.group(1).lower()
-            break
-    cues = _cues(sentence, used + heading_spans)
-    # A place word ("on", "at", "in") counts only right before a mention ("on the pavement").
-    cues = [
-        c for c in cues if not _is_place_word(sentence, c) or _before_mention(sentence, c, mentions)
-    ]
-    # "beyond the grass", "past a lawn": what lies in between, the way the clause says.
-    cues = [
-        c
-        for c in cues
-        if not (
-            sentence[c.start : c.end].lower() in ("beyond", "past")
-            and _before_mention(sentence, c, mentions)
-        )
-    ]
-    distances = [
-        (m.start(), m.end(), _metres(m.group("value") or m.group("word"), m.group("unit")))
-        for m in _DISTANCE.finditer(sentence)
-    ]
-    clauses = _clauses(sentence)
-    # listed[i]: clauses i and i + 1 are items of one list ("a bin and a pole"), joined by
-    # a bare "and" (", and" starts a new clause)
-    listed = [
-        re.fullmatch(r"\s*and\s*", sentence[a[1] : b[0]], re.IGNORECASE) is not None
-        for a, b in zip(clauses, clauses[1:])
-    ]
-
-    def clause_of(position: int) -> int:
-        return next(i for i, (a, b) in enumerate(clauses) if position <= b)
-
-    cue_in: dict[int, list[_Cue]] = {}
-    for cue in cues:
-        cue_in.setdefault(clause_of(cue.start), []).append(cue)
+    p = _parse(sentence)
     hints: list[Hint] = []
     kinds: list[str | None] = []  # the kind of cue each hint took
     elsewhere: list[bool] = []  # whether that cue stands in another clause
-
-    for i, m in enumerate(mentions):
-        c = clause_of(m.start)
-        here = cue_in.get(c, [])
-        # A cue about an object ("west of", "next to", "on") governs the mention it
-        # stands right before; one about the speaker ("to my east") its whole clause.
-        previous_end = mentions[i - 1].end if i else 0
-        own = [
-            q
-            for q in here
-            if q.kind in ("compass", "none", "on-top", "inherit")
-            and previous_end <= q.start
-            and q.end <= m.start
-        ]
-        last_own = max(own, key=lambda q: q.end) if own else None
-        if (
-            last_own
-            and hints
-            and hints[-1].relation in COMPASS
-            and _is_place_word(sentence, last_own)
-            and (
-                not sentence[previous_end : last_own.start].strip()
-                or (
-                    kinds[-1] == "ego"
-                    and not _SUBJECT.search(sentence[: last_own.start])
-                    and not re.search(r"\band\b", sentence[previous_end : last_own.start], re.I)
-                )
-            )
-        ):
-            # "a bus stop to my south on the pavement": where that object stands
-            own, last_own = [], None
-        speaker = [q for q in here if q.kind in ("ego", "body", "under-me")]
-        if any(q.kind == "ego" for q in speaker):
-            speaker = [q for q in speaker if q.kind == "ego"]  # "behind me to the south"
-        directional = [q for q in speaker if q.kind == "ego" or heading is not None]
-        next_start = mentions[i + 1].start if i + 1 < len(mentions) else len(sentence)
-        if (
-            last_own
-            and _is_place_word(sentence, last_own)
-            and any(m.end <= q.start < next_start for q in directional)
-        ):
-            own, last_own = [], None  # "waiting at a bus stop just to my north"
-        if last_own and not (last_own.kind in ("none", "inherit") and directional):
-            cue = last_own
-        elif speaker:
-            cue = min(speaker, key=lambda q: _gap(q, m))
-        elif any(q.kind == "inherit" for q in here):
-            cue = next(q for q in here if q.kind == "inherit")
-        elif nearby := [
-            q
-            for q in here
-            if q.kind == "none"
-            and not (q.start >= m.end and _before_mention(sentence, q, mentions[i + 1 :]))
-        ]:  # "a bin right next to me", not the "along" of "a bollard along the road"
-            cue = min(nearby, key=lambda q: _gap(q, m))
-        elif locative := [
-            q
-            for q in here
-            if q.kind == "compass"
-            and q.end <= m.start
-            and _LOCATIVE_START.fullmatch(sentence[: q.start])
-        ]:
-            cue = locative[0]  # "on the west side of the road there is a lamp"
-        else:
-            cue = _carried(cue_in, c, mentions, clause_of, m, listed)
-        if (
-            cue is not None
-            and cue is last_own
-            and cue.kind == "none"
-            and kinds
-            and kinds[-1] in ("ego", "inherit")
-            and hints[-1].relation in COMPASS
-            and not _SPEAKER.search(sentence[slice(*clauses[c])])
-        ):
-            # "a bus stop to my east, next to the road": next to the bus stop, so east too
-            cue = replace(cue, kind="inherit")
-        class_name = _PHRASES[m.name.lower()]
-        cue_words = sentence[cue.start : cue.end].lower() if cue is not None else ""
-        if cue is last_own and cue_words in _UNDER and class_name in _OVERHEAD:
-            cue = replace(cue, kind="on-top")  # "under a tree": in its footprint
-        if cue is not None and cue.kind == "compass" and cue is not last_own:
-            if _LOCATIVE_START.fullmatch(sentence[: cue.start]):
-                # "On the west side of the road there is a lamp": west of the road, where I
-                # am, so west of me
-                cue = replace(cue, kind="ego")
+    for i, m in enumerate(p.mentions):
+        c = p.clause_of(m.start)
+        cue = _cue_of(p, i, hints, kinds, heading)
         if cue is not None and cue.kind == "inherit":
             referent = (hints[-1].relation,) if hints else before
             relation = referent[0] if referent else None
             warning = None if referent else "no direction given"
         else:
             relation, warning = _relation(cue, heading)
-        if looking and (
+        if p.looking and (
             (relation is None and (cue is None or cue.kind == "none"))
             or (cue is not None and cue.kind == "inherit" and not hints)
         ):
             # "Looking east, I see a bin (right next to me)": the bin lies east.
-            relation, warning = OPPOSITE[looking], None
-        near = [d for d in distances if clause_of(d[0]) == c]
-        distance = min(near, key=lambda d: abs(d[0] - m.start))[2] if near else None
-        color = color_of(m.modifier, m.colors) if m.colors else None
+            relation, warning = OPPOSITE[p.looking], None
+        near = [d for d in p.distances if p.clause_of(d[0]) == c]
         hints.append(
             Hint(
                 start=m.start,
                 end=m.end,
                 text=sentence[m.start : m.end],
-                class_name=class_name,
-                color=color,
+                class_name=_PHRASES[m.name.lower()],
+                color=color_of(m.modifier, m.colors) if m.colors else None,
                 relation=relation,
-                distance_m=distance,
+                distance_m=min(near, key=lambda d: abs(d[0] - m.start))[2] if near else None,
                 warning=warning,
             )
         )
         kinds.append(None if cue is None else cue.kind)
-        elsewhere.append(cue is not None and clause_of(cue.start) != c)
-    # A clause that gives a direction and names nothing ("..., which is to my north",
-    # "another light, a black one, further north") says where the object before it is, if
-    # that one had no direction or one from another clause.
-    for c, clause_cues in cue_in.items():
-        if any(clause_of(m.start) == c for m in mentions):
-            continue
-        cue = next((q for q in clause_cues if q.kind in ("ego", "compass", "body")), None)
-        before = [j for j, m in enumerate(mentions) if clause_of(m.start) < c]
-        if cue is None or not before or re.search(r"\bone\b", sentence[slice(*clauses[c])], re.I):
-            continue  # "two lamps, one to the north and one to the south": about neither
-        own = hints[before[-1]].relation is not None or kinds[before[-1]] not in (
-            None,
-            "none",
-            "body",  # body: no heading to turn it
-        )
-        if own and not elsewhere[before[-1]]:
-            continue
-        relation, warning = _relation(cue, heading)
-        if relation is not None:
-            hints[before[-1]] = replace(hints[before[-1]], relation=relation, warning=warning)
-    for c, (a, b) in enumerate(clauses):
-        for pattern in _COLOR_APART:
-            found = pattern.search(sentence[a:b])
-            if not found:
-                continue
-            if pattern is _COLOR_APART[2]:  # "the sidewalk ... is dark grey": its subject
-                subject = [j for j, m in enumerate(mentions) if clause_of(m.start) == c]
-                j = subject[0] if len(subject) == 1 else None
-            else:  # "a bus stop, a dark grey one", "bollards, both green": the one before
-                before = [j for j, m in enumerate(mentions) if m.end <= a]
-                one = pattern is _COLOR_APART[0]
-                singular = bool(before) and mentions[before[-1]].name.lower() in _SINGULAR
-                j = before[-1] if before and (singular or not one) else None
-            if j is None or hints[j].color is not None:
-                continue
-            colors = [g for g in (found.group("color1"), found.group("color2")) if g]
-            modifier = found.group("modifier").lower() if found.group("modifier") else None
-            hints[j] = replace(hints[j], color=color_of(modifier, colors))
-            used.append((a + found.start(), a + found.end()))
-            break
-    consumed = used + heading_spans + [(c.start, c.end) for c in cues]
-    consumed += [(a, b) for a, b, _ in distances]
+        elsewhere.append(cue is not None and p.clause_of(cue.start) != c)
+    _directions_said_after(p, hints, kinds, elsewhere, heading)
+    colors = _colors_said_apart(p, hints)
+    if (
+        len(hints) == 1
+        and not p.cues
+        and not p.distances
+        and _NAMING_ONLY.fullmatch(sentence[: p.mentions[0].start] + sentence[p.mentions[0].end :])
+    ):
+        # A sentence that only names a thing ("Dark green road.") says where one is.
+        hints[0] = replace(hints[0], relation="on-top", warning=None)
+    consumed = [(m.start, m.end) for m in p.mentions] + colors + p.heading_spans
+    consumed += [(c.start, c.end) for c in p.cues] + [(a, b) for a, b, _ in p.distances]
     skipped = [
         (w.start(), w.end())
         for w in _WORD.finditer(sentence)
         if w.group(0).lower() not in _FUNCTION_WORDS
         and not any(a <= w.start() < b for a, b in consumed)
     ]
-    if (
-        len(hints) == 1
-        and not cues
-        and not distances
-        and _NAMING_ONLY.fullmatch(sentence[: mentions[0].start] + sentence[mentions[0].end :])
-    ):
-        # A sentence that only names a thing ("Dark green road.") says where one is.
-        hints[0] = replace(hints[0], relation="on-top", warning=None)
     return tuple(hints), tuple(skipped)
 
 
-def _carried(
-    cue_in: dict[int, list[_Cue]],
-    c: int,
-    mentions: list[_Mention],
-    clause_of: Callable[[int], int],
-    mention: _Mention,
-    listed: list[bool],
+def _cue_of(
+    p: _Parse, i: int, hints: list[Hint], kinds: list[str | None], heading: str | None
 ) -> _Cue | None:
+    """The cue that says where mention ``i`` is, given the hints read before it."""
+    sentence, m = p.sentence, p.mentions[i]
+    c = p.clause_of(m.start)
+    here = p.cue_in.get(c, [])
+    # A cue about an object ("west of", "next to", "on") governs the mention it stands
+    # right before; one about the speaker ("to my east") its whole clause.
+    previous_end = p.mentions[i - 1].end if i else 0
+    own = [
+        q
+        for q in here
+        if q.kind in ("compass", "none", "on-top", "inherit")
+        and previous_end <= q.start
+        and q.end <= m.start
+    ]
+    last_own = max(own, key=lambda q: q.end) if own else None
+    if (
+        last_own
+        and hints
+        and hints[-1].relation in COMPASS
+        and _is_place_word(sentence, last_own)
+        and (
+            not sentence[previous_end : last_own.start].strip()
+            or (
+                kinds[-1] == "ego"
+                and not _SUBJECT.search(sentence[: last_own.start])
+                and not re.search(r"\band\b", sentence[previous_end : last_own.start], re.I)
+            )
+        )
+    ):
+        last_own = None  # "a bus stop to my south on the pavement": where that object stands
+    speaker = [q for q in here if q.kind in ("ego", "body", "under-me")]
+    if any(q.kind == "ego" for q in speaker):
+        speaker = [q for q in speaker if q.kind == "ego"]  # "behind me to the south"
+    directional = [q for q in speaker if q.kind == "ego" or heading is not None]
+    next_start = p.mentions[i + 1].start if i + 1 < len(p.mentions) else len(sentence)
+    if (
+        last_own
+        and _is_place_word(sentence, last_own)
+        and any(m.end <= q.start < next_start for q in directional)
+    ):
+        last_own = None  # "waiting at a bus stop just to my north"
+    if last_own and not (last_own.kind in ("none", "inherit") and directional):
+        cue = last_own
+    elif speaker:
+        cue = min(speaker, key=lambda q: _gap(q, m))
+    elif any(q.kind == "inherit" for q in here):
+        cue = next(q for q in here if q.kind == "inherit")
+    elif nearby := [
+        q
+        for q in here
+        if q.kind == "none"
+        and not (q.start >= m.end and _before_mention(sentence, q, p.mentions[i + 1 :]))
+    ]:  # "a bin right next to me", not the "along" of "a bollard along the road"
+        cue = min(nearby, key=lambda q: _gap(q, m))
+    elif locative := [
+        q
+        for q in here
+        if q.kind == "compass"
+        and q.end <= m.start
+        and _LOCATIVE_START.fullmatch(sentence[: q.start])
+    ]:
+        cue = locative[0]  # "on the west side of the road there is a lamp"
+    else:
+        cue = _carried(p, c, m)
+    if cue is None:
+        return None
+    if (
+        cue is last_own
+        and cue.kind == "none"
+        and kinds
+        and kinds[-1] in ("ego", "inherit")
+        and hints[-1].relation in COMPASS
+        and not _SPEAKER.search(p.clause_text(c))
+    ):
+        # "a bus stop to my east, next to the road": next to the bus stop, so east too
+        return replace(cue, kind="inherit")
+    if cue is last_own and sentence[cue.start : cue.end].lower() in _UNDER:
+        if _PHRASES[m.name.lower()] in _OVERHEAD:
+            return replace(cue, kind="on-top")  # "under a tree": in its footprint
+    if cue.kind == "compass" and cue is not last_own:
+        if _LOCATIVE_START.fullmatch(sentence[: cue.start]):
+            # "On the west side of the road there is a lamp": west of the road, where I am,
+            # so west of me
+            return replace(cue, kind="ego")
+    return cue
+
+
+def _directions_said_after(
+    p: _Parse,
+    hints: list[Hint],
+    kinds: list[str | None],
+    elsewhere: list[bool],
+    heading: str | None,
+) -> None:
+    """A clause that gives a direction and names nothing ("..., which is to my north",
+    "another light, a black one, further north") says where the object before it is, if
+    that one had no direction or one from another clause (``hints`` changed in place)."""
+    for c, clause_cues in p.cue_in.items():
+        if any(p.clause_of(m.start) == c for m in p.mentions):
+            continue
+        cue = next((q for q in clause_cues if q.kind in ("ego", "compass", "body")), None)
+        before = [j for j, m in enumerate(p.mentions) if p.clause_of(m.start) < c]
+        if cue is None or not before or re.search(r"\bone\b", p.clause_text(c), re.I):
+            continue  # "two lamps, one to the north and one to the south": about neither
+        j = before[-1]
+        said = hints[j].relation is not None or kinds[j] not in (None, "none", "body")
+        if said and not elsewhere[j]:  # body: no heading to turn it
+            continue
+        relation, warning = _relation(cue, heading)
+        if relation is not None:
+            hints[j] = replace(hints[j], relation=relation, warning=warning)
+
+
+def _colors_said_apart(p: _Parse, hints: list[Hint]) -> list[tuple[int, int]]:
+    """Colours said apart from their objects ("a bus stop, a dark grey one") given to the
+    objects without one (``hints`` changed in place); returns the spans they took."""
+    spans = []
+    for c, (a, b) in enumerate(p.clauses):
+        for pattern in _COLOR_APART:
+            found = pattern.search(p.sentence[a:b])
+            if not found:
+                continue
+            if pattern is _COLOR_APART[2]:  # "the sidewalk ... is dark grey": its subject
+                subject = [j for j, m in enumerate(p.mentions) if p.clause_of(m.start) == c]
+                j = subject[0] if len(subject) == 1 else None
+            else:  # "a bus stop, a dark grey one", "bollards, both green": the one before
+                before = [j for j, m in enumerate(p.mentions) if m.end <= a]
+                one = pattern is _COLOR_APART[0]
+                singular = bool(before) and p.mentions[before[-1]].name.lower() in _SINGULAR
+                j = before[-1] if before and (singular or not one) else None
+            if j is None or hints[j].color is not None:
+                continue
+            colors = [g for g in (found.group("color1"), found.group("color2")) if g]
+            modifier = found.group("modifier").lower() if found.group("modifier") else None
+            hints[j] = replace(hints[j], color=color_of(modifier, colors))
+            spans.append((a + found.start(), a + found.end()))
+            break
+    return spans
+
+
+def _carried(p: _Parse, c: int, mention: _Mention) -> _Cue | None:
     """The cue a clause without one takes. Within a list (items joined by a bare "and"):
     the cue that leads the list ("to my north I see a bin and a pole") or trails it ("a bin
     and two poles to my north"); else the next clause's when it trails that clause's
     mentions ("a bin, a pole and a tree to my north"), else the previous clause's ("on my
     left a bin, a pole and a tree"). A place ("on the road") and "behind it" are never
     carried."""
+    cue_in, mentions, clause_of, listed = p.cue_in, p.mentions, p.clause_of, p.listed
 
     def carried(j: int) -> list[_Cue]:
         return [q for q in cue_in.get(j, []) if q.kind not in ("on-top", "inherit")]
