@@ -10,7 +10,10 @@ position to it (None when the sentence gives no direction). Conventions: "on", "
 dataset's on-top is anything within 1.5 m); "next to", "beside", "by" and "near" give no
 direction; a diagonal ("north-east of me") is its first compass point.
 
-``benchmarks/data/handwritten_full_dev.jsonl``: 180 more, the reader was tuned on them.
+``benchmarks/data/handwritten_full_dev.jsonl``: 300 more, written the same way: a first
+120, then three rounds of 60, each the test set until the next was written (measured
+once, then joined to this development set, which the reader's rules were tuned on). The
+test set is the fourth round of 60, written after the last change of rules.
 
 Printed and written to JSON: the reader's per-hint accuracy (a hint is matched to the
 read hint whose span overlaps its own; none: wrong), refusals, and fine-stage localization
