@@ -350,13 +350,22 @@ def training(
 
 def training_words() -> list[str]:
     """Every frame, name and colour word of the training generator (its vocabulary)."""
-    words = [*_COMPASS, *_TRAINING_BODY_TURN]
-    for name, value in globals().items():
-        if name.startswith("_TRAINING_") and isinstance(value, tuple):
-            words += value
-        elif name.startswith("_TRAINING_") and isinstance(value, dict):
-            words += [w for ws in value.values() if isinstance(ws, tuple) for w in ws]
-    return sorted({w for w in words if isinstance(w, str)})
+    frames = (
+        _TRAINING_EGO,
+        _TRAINING_COMPASS,
+        _TRAINING_ON_TOP,
+        _TRAINING_BODY,
+        _TRAINING_BODY_FRONT,
+        _TRAINING_BODY_BACK,
+        _TRAINING_HEADINGS,
+        _TRAINING_GROUP_EGO,
+        _TRAINING_SEEING,
+        _TRAINING_DISTANCES,
+    )
+    words = [*_COMPASS, *_TRAINING_BODY_TURN, *(w for frame in frames for w in frame)]
+    for names in (_TRAINING_NAMES, _TRAINING_COLORS):
+        words += [w for ws in names.values() for w in ws]
+    return sorted(set(words))
 
 
 def reader_accuracy(phrased: Phrased, reading: Reading) -> dict[str, int]:
