@@ -228,24 +228,6 @@ def test_hint_subsets_for_fewer_hints():
     assert counts == {2, 3, 4, 5, 6}
 
 
-def test_training_and_evaluation_with_fewer_hints(tiny_data, tiny_pointnet, tmp_path):
-    """Coarse and fine train on batches of 2 to 6 hints; evaluation reads 3 of them."""
-    from text2pos.evaluation import evaluate
-    from text2pos.training import fine
-
-    run = tmp_path / "run"
-    few = {"epochs": 1, "min_hints": 2}
-    coarse_path = coarse.main(
-        config.replace(config.COARSE_PRESETS["paper"], **few), tiny_data, tiny_pointnet, run
-    )
-    fine_path = fine.main(
-        config.replace(config.FINE_PRESETS["paper"], **few), tiny_data, tiny_pointnet, run
-    )
-    conf = config.replace(config.EvaluateConfig(), num_hints=3, num_examples=1)
-    summaries = evaluate.main(conf, tiny_data, coarse_path, fine_path, "val", tmp_path / "eval")
-    assert "fine" in json.loads(summaries.read_text())["recall"]
-
-
 def test_rephrased_hints_say_the_same_things():
     """``phrasing_share``: a share of the descriptions rewritten by the training phrasing
     generator, one sentence per hint, that the reader reads back to the same hints."""
@@ -273,14 +255,16 @@ def test_rephrased_hints_say_the_same_things():
     assert 0 < sum(x != y for x, y in zip(half, hints)) < len(hints)
 
 
-def test_training_on_rephrased_hints(tiny_data, tiny_pointnet, tmp_path):
-    """Coarse and fine train with ``phrasing_share``; the vocabulary holds the training
-    phrasings' words, so the models read free text without unknown words."""
+def test_training_on_fewer_and_rephrased_hints(tiny_data, tiny_pointnet, tmp_path):
+    """Coarse and fine train on batches of 2 to 6 hints, a share of them rephrased
+    (``min_hints``, ``phrasing_share``); the vocabulary holds the training phrasings' words,
+    so the models read free text without unknown words; evaluation reads 3 hints."""
+    from text2pos.evaluation import evaluate
     from text2pos.localize import Localizer
     from text2pos.training import fine
 
     run = tmp_path / "run"
-    conf = {"epochs": 1, "phrasing_share": 0.5}
+    conf = {"epochs": 1, "min_hints": 2, "phrasing_share": 0.5}
     coarse_path = coarse.main(
         config.replace(config.COARSE_PRESETS["paper"], **conf), tiny_data, tiny_pointnet, run
     )
@@ -291,5 +275,8 @@ def test_training_on_rephrased_hints(tiny_data, tiny_pointnet, tmp_path):
     assert {"lamppost", "carriageway", "shrubbery"} <= set(localizer.vocabulary)
     answers = localizer.retrieve([["There's a lamppost to my north.", "I'm on a carriageway."]], 2)
     assert answers[0].shape == (1, 2)
+    three = config.replace(config.EvaluateConfig(), num_hints=3, num_examples=1)
+    summaries = evaluate.main(three, tiny_data, coarse_path, fine_path, "val", tmp_path / "eval")
+    assert "fine" in json.loads(summaries.read_text())["recall"]
     with pytest.raises(config.ConfigError, match="phrasing_share"):
         config.CoarseConfig(phrasing_share=1.5)

@@ -183,3 +183,27 @@ def test_localize_cli(tiny_data, tiny_models, localizer, capsys):
     assert "k:" in capsys.readouterr().err
     assert cli.main(args + [""]) == 2
     assert "empty" in capsys.readouterr().err
+
+
+def test_approximate_cell_search_agrees_with_exact():
+    # Cells of a city are many near-copies (overlapping cells, strides): 400 cells, 12
+    # noisy copies each, searched with noisy copies of the cells.
+    from text2pos.localize import cell_search_index
+
+    rng = np.random.default_rng(0)
+    base = rng.normal(size=(400, 64)).astype(np.float32)
+    cells = np.repeat(base, 12, axis=0) + 0.05 * rng.normal(size=(4800, 64)).astype(np.float32)
+    cells /= np.linalg.norm(cells, axis=1, keepdims=True)
+    queries = base[:100] + 0.1 * rng.normal(size=(100, 64)).astype(np.float32)
+    queries /= np.linalg.norm(queries, axis=1, keepdims=True)
+    exact = cell_search_index(cells)
+    approximate = cell_search_index(cells, approximate_above=1000)
+    assert type(exact).__name__ == "IndexFlatIP" and type(approximate).__name__ == "IndexIVFFlat"
+    _, top_exact = exact.search(queries, 10)
+    _, top_approximate = approximate.search(queries, 10)
+    same = [set(a) == set(b) for a, b in zip(top_exact, top_approximate)]
+    assert np.mean(same) >= 0.99
+    # it scans a share of the cells only
+    approximate.nprobe = 1
+    _, one_list = approximate.search(queries, 10)
+    assert np.mean([set(a) == set(b) for a, b in zip(top_exact, one_list)]) < 1.0

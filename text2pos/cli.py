@@ -135,13 +135,30 @@ def _evaluate(args: argparse.Namespace) -> None:
     print(f"wrote {path}")
 
 
+def _index_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--approximate-above",
+        type=int,
+        default=config_module.APPROXIMATE_ABOVE,
+        metavar="CELLS",
+        help="search the cells approximately (faiss IVF) when there are more than this many",
+    )
+
+
 def _load_localizer(args: argparse.Namespace):
     from text2pos.localize import Localizer
 
     _check_device(args.device)
     fine = Path(args.fine) if args.fine else None
+    if args.approximate_above < 0:
+        raise InputError(f"--approximate-above: {args.approximate_above} is negative")
     return Localizer.load(
-        Path(args.data), Path(args.coarse), fine, split=args.split, device=args.device or "cpu"
+        Path(args.data),
+        Path(args.coarse),
+        fine,
+        split=args.split,
+        device=args.device or "cpu",
+        approximate_above=args.approximate_above,
     )
 
 
@@ -320,6 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _pipeline_arguments(p, "RUN/fine.pt (without it: the retrieved cells' centres)")
     p.add_argument("--split", help="search one split's scenes only (default: all)")
+    _index_argument(p)
     p.add_argument("--k", type=int, default=10, help="answers to return")
     p.add_argument(
         "--heading",
@@ -334,6 +352,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _pipeline_arguments(p, "RUN/fine.pt (without it: the retrieved cells' centres)")
     p.add_argument("--split", help="serve one split's scenes only (default: all)")
+    _index_argument(p)
     p.add_argument("--host", default="127.0.0.1")
     p.add_argument("--port", type=int, default=8000)
     p.set_defaults(func=_serve)

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from text2pos.config import APPROXIMATE_ABOVE
 from text2pos.dataset import schema
 from text2pos.errors import InputError
 from text2pos.inputs.database import (
@@ -148,6 +149,33 @@ class HintStates:
         return {"hint_states": states}
 
 
+def cell_search_index(
+    embeddings: np.ndarray, approximate_above: int = APPROXIMATE_ABOVE, nprobe: int = 32
+):
+    """A faiss inner-product index over unit cell embeddings (N, D): exact (``IndexFlatIP``)
+    up to ``approximate_above`` cells; above, an inverted file (``IndexIVFFlat``, about
+    4 sqrt(N) lists found by k-means on a seeded sample, ``nprobe`` of them searched per
+    query), whose search scans a small share of the cells."""
+    # faiss is imported after torch on purpose: torch loads its OpenMP runtime globally
+    # and faiss then shares it. Imported first, faiss keeps its own runtime, whose
+    # spinning threads fight torch's for the cores (README, "Localization").
+    import faiss
+
+    embeddings = np.ascontiguousarray(embeddings, dtype=np.float32)
+    n, d = embeddings.shape
+    if n <= approximate_above:
+        index = faiss.IndexFlatIP(d)
+    else:
+        lists = int(4 * np.sqrt(n))
+        # (faiss's wrapper keeps the quantizer alive as long as the index)
+        index = faiss.IndexIVFFlat(faiss.IndexFlatIP(d), d, lists, faiss.METRIC_INNER_PRODUCT)
+        sample = np.random.default_rng(0).choice(n, min(n, 64 * lists), replace=False)
+        index.train(embeddings[np.sort(sample)])
+        index.nprobe = nprobe
+    index.add(embeddings)
+    return index
+
+
 class Localizer:
     """Coarse retrieval over a cell database and fine refinement inside the retrieved cells.
 
@@ -164,12 +192,8 @@ class Localizer:
         fine: FineModel | None = None,
         fine_text: TextInputs | None = None,
         device: str = "cpu",
+        approximate_above: int = APPROXIMATE_ABOVE,
     ) -> None:
-        # faiss is imported after torch on purpose: torch loads its OpenMP runtime globally
-        # and faiss then shares it. Imported first, faiss keeps its own runtime, whose
-        # spinning threads fight torch's for the cores (README, "Localization").
-        import faiss
-
         self.database, self.device = database, device
         self.coarse, self.coarse_text = coarse, coarse_text
         self.fine, self.fine_text = fine, fine_text
@@ -180,8 +204,7 @@ class Localizer:
         # the words the word LSTM knows (None for a sentence encoder, which knows all)
         self.vocabulary = coarse_text.vocabulary if coarse_text.kind == "lstm" else None
         self.cell_embeddings, self.cell_ids = cell_embeddings, cell_ids
-        self.index = faiss.IndexFlatIP(cell_embeddings.shape[1])
-        self.index.add(cell_embeddings)
+        self.index = cell_search_index(cell_embeddings, approximate_above)
         self.index_cell = np.arange(len(cell_embeddings))  # the database cell of each row
 
     @classmethod
@@ -193,8 +216,10 @@ class Localizer:
         split: str | None = None,
         device: str = "cpu",
         pointnet: Path | None = None,
+        approximate_above: int = APPROXIMATE_ABOVE,
     ) -> Localizer:
-        """Models and the cell database of ``data`` (all scenes, or one split's)."""
+        """Models and the cell database of ``data`` (all scenes, or one split's); the coarse
+        search is approximate above ``approximate_above`` cells (``cell_search_index``)."""
         data, coarse = Path(data), Path(coarse)
         splits = schema.read_splits(data)
         if split is None:
@@ -216,7 +241,15 @@ class Localizer:
             [schema.load_npz(schema.scene_dir(data, s) / "cells.npz")["cell_id"] for s in scenes]
         )
         return cls(
-            database, coarse_model, coarse_text, embeddings, cell_ids, fine_model, fine_text, device
+            database,
+            coarse_model,
+            coarse_text,
+            embeddings,
+            cell_ids,
+            fine_model,
+            fine_text,
+            device,
+            approximate_above,
         )
 
     @property
