@@ -16,6 +16,13 @@ person's words by the held-out phrasing generator. Measured, after 10 warm-up qu
   encoding, faiss search, fine model in the top-10 cells) for template and free-text
   queries, and of coarse retrieval alone;
 - batches: queries per second of retrieval alone and of retrieval + fine on the top-10.
+
+``--cells N [N ...]`` measures the coarse search alone at N cells instead: the real cells'
+embeddings replicated with small noise (and renormalized) up to N, searched with the test
+descriptions' embeddings by the exact index and the approximate one
+(``localize.cell_search_index``, IVF, for each ``--nprobe``): build seconds, index bytes,
+single-query p50/p99 of the search, and the share of queries whose approximate top-10 is
+the exact top-10.
 """
 
 from __future__ import annotations
@@ -32,7 +39,7 @@ from common import machine, percentiles, write_results
 from text2pos.inputs.database import cell_batch, to_device
 from text2pos.language.phrasing import held_out
 from text2pos.language.reader import read_description
-from text2pos.localize import Localizer
+from text2pos.localize import Localizer, cell_search_index
 from text2pos.training.augment import Augmentation, flip_centers
 
 
@@ -58,6 +65,57 @@ def grow_index(localizer: Localizer, min_cells: int) -> int:
     return int(localizer.index.ntotal)
 
 
+def scale(localizer: Localizer, sizes: list[int], nprobes: list[int], queries: np.ndarray) -> dict:
+    """The coarse search at each size: exact against IVF with each nprobe (module docstring)."""
+    import faiss
+
+    rng = np.random.default_rng(0)
+    real = localizer.cell_embeddings.astype(np.float32)
+    out = {}
+    for n in sizes:
+        cells = real[rng.integers(0, len(real), n)]
+        cells = cells + 0.01 * rng.standard_normal(cells.shape, dtype=np.float32)
+        cells /= np.linalg.norm(cells, axis=1, keepdims=True)
+        row = {}
+        for name, above in (("exact", n), ("ivf", 0)):
+            t = time.perf_counter()
+            index = cell_search_index(cells, approximate_above=above)
+            build = time.perf_counter() - t
+            settings = [None] if name == "exact" else nprobes
+            for nprobe in settings:
+                if nprobe is not None:
+                    index.nprobe = nprobe
+                times, tops = [], []
+                for q in queries:
+                    t = time.perf_counter()
+                    _, top = index.search(q[None], 10)
+                    times.append((time.perf_counter() - t) * 1000)
+                    tops.append(set(top[0].tolist()))
+                key = name if nprobe is None else f"ivf_nprobe_{nprobe}"
+                row[key] = {
+                    "build_seconds": build,
+                    "index_bytes": int(faiss.serialize_index(index).nbytes),
+                    **percentiles(times[10:]),
+                    "tops": tops,
+                }
+        exact = row["exact"].pop("tops")
+        for key, value in row.items():
+            if key != "exact":
+                value["top10_agreement"] = float(
+                    np.mean([a == b for a, b in zip(exact, value.pop("tops"))])
+                )
+        out[str(n)] = row
+        print(f"| {n} cells | build s | index MB | p50 ms | p99 ms | top-10 agreement |")
+        print("|---|---|---|---|---|---|")
+        for key, v in row.items():
+            agreement = f"{v['top10_agreement']:.3f}" if "top10_agreement" in v else ""
+            print(
+                f"| {key} | {v['build_seconds']:.1f} | {v['index_bytes'] / 2**20:.0f} | "
+                f"{v['p50_ms']:.2f} | {v['p99_ms']:.2f} | {agreement} |"
+            )
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -70,6 +128,8 @@ def main() -> None:
     parser.add_argument("--queries", type=int, default=300)
     parser.add_argument("--batch", type=int, default=256)
     parser.add_argument("--device", default="cpu")
+    parser.add_argument("--cells", type=int, nargs="+", help="measure the coarse search at N cells")
+    parser.add_argument("--nprobe", type=int, nargs="+", default=[8, 16, 32, 64])
     parser.add_argument("--out", default="benchmarks/results/localize.json")
     args = parser.parse_args()
 
@@ -78,7 +138,6 @@ def main() -> None:
         args.data, args.coarse, args.fine, device=args.device, pointnet=args.pointnet
     )
     load_s = time.perf_counter() - start
-    cells = grow_index(localizer, args.min_cells)
     db = localizer.database
     test = np.flatnonzero(
         np.isin(
@@ -92,6 +151,15 @@ def main() -> None:
     rng = np.random.default_rng(0)
     chosen = rng.choice(test, min(args.queries + 10, len(test)), replace=False)
     texts = [" ".join(str(h) for h in db.desc_hints[d]) for d in chosen]
+    if args.cells:
+        queries = localizer.embed_descriptions([read_description(t).canonical() for t in texts])
+        results = {
+            **machine(args.device),
+            "scale": scale(localizer, args.cells, args.nprobe, queries),
+        }
+        write_results(results, Path(args.out))
+        return
+    cells = grow_index(localizer, args.min_cells)
     free_texts = []
     for text in texts:
         hints = [(h.class_name, h.color, h.relation) for h in read_description(text).hints]
