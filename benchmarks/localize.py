@@ -65,10 +65,13 @@ def grow_index(localizer: Localizer, min_cells: int) -> int:
     return int(localizer.index.ntotal)
 
 
-def scale(localizer: Localizer, sizes: list[int], nprobes: list[int], queries: np.ndarray) -> dict:
-    """The coarse search at each size: exact against IVF with each nprobe (module docstring)."""
+def scale(localizer: Localizer, sizes: list[int], nprobes: list[int], texts: list[str]) -> dict:
+    """The coarse search at each size: exact against IVF with each nprobe (module docstring);
+    ``coarse``: p50/p99 of a whole single coarse query (reading, text encoder, search) with
+    the index of the default settings (``cell_search_index``)."""
     import faiss
 
+    queries = localizer.embed_descriptions([read_description(t).canonical() for t in texts])
     rng = np.random.default_rng(0)
     real = localizer.cell_embeddings.astype(np.float32)
     out = {}
@@ -98,9 +101,17 @@ def scale(localizer: Localizer, sizes: list[int], nprobes: list[int], queries: n
                     **percentiles(times[10:]),
                     "tops": tops,
                 }
+        index = cell_search_index(cells)
+        times = []
+        for text in texts:
+            t = time.perf_counter()
+            index.search(localizer.embed_descriptions([read_description(text).canonical()]), 10)
+            times.append((time.perf_counter() - t) * 1000)
+        row["coarse"] = {"index": type(index).__name__, **percentiles(times[10:])}
+        print(f"whole coarse query, {row['coarse']['index']}: p50 {row['coarse']['p50_ms']:.2f} ms")
         exact = row["exact"].pop("tops")
         for key, value in row.items():
-            if key != "exact":
+            if key.startswith("ivf"):
                 value["top10_agreement"] = float(
                     np.mean([a == b for a, b in zip(exact, value.pop("tops"))])
                 )
@@ -108,6 +119,8 @@ def scale(localizer: Localizer, sizes: list[int], nprobes: list[int], queries: n
         print(f"| {n} cells | build s | index MB | p50 ms | p99 ms | top-10 agreement |")
         print("|---|---|---|---|---|---|")
         for key, v in row.items():
+            if key == "coarse":
+                continue
             agreement = f"{v['top10_agreement']:.3f}" if "top10_agreement" in v else ""
             print(
                 f"| {key} | {v['build_seconds']:.1f} | {v['index_bytes'] / 2**20:.0f} | "
@@ -129,7 +142,7 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=256)
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--cells", type=int, nargs="+", help="measure the coarse search at N cells")
-    parser.add_argument("--nprobe", type=int, nargs="+", default=[8, 16, 32, 64])
+    parser.add_argument("--nprobe", type=int, nargs="+", default=[32, 64, 128, 256])
     parser.add_argument("--out", default="benchmarks/results/localize.json")
     args = parser.parse_args()
 
@@ -152,10 +165,9 @@ def main() -> None:
     chosen = rng.choice(test, min(args.queries + 10, len(test)), replace=False)
     texts = [" ".join(str(h) for h in db.desc_hints[d]) for d in chosen]
     if args.cells:
-        queries = localizer.embed_descriptions([read_description(t).canonical() for t in texts])
         results = {
             **machine(args.device),
-            "scale": scale(localizer, args.cells, args.nprobe, queries),
+            "scale": scale(localizer, args.cells, args.nprobe, texts),
         }
         write_results(results, Path(args.out))
         return
