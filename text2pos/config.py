@@ -17,7 +17,7 @@ from text2pos.errors import InputError
 from text2pos.io import write_json
 
 # Above this many cells the coarse search is approximate (``localize.cell_search_index``).
-APPROXIMATE_ABOVE = 200_000
+APPROXIMATE_ABOVE = 50_000
 
 T = TypeVar("T")
 
