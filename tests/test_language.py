@@ -266,6 +266,8 @@ def read(text, heading=None):
             "Two bins, a grey one and a black one, to my north.",
             [("trash bin", None, "south")],
         ),
+        # a mention starts at a word: "another bin" is a bin
+        ("Another bin is to my south.", [("trash bin", None, "north")]),
         # a semicolon ends what a cue governs
         (
             "East of me is a bin; a pole is to my north.",

@@ -76,7 +76,7 @@ _MENTION = re.compile(
     rf"(?:\b(?P<modifier>{_MODIFIER})[\s-]+)??"
     rf"(?:\b(?P<color1>{_COLOR_WORD})(?:(?:\s*-\s*|\s+|\s+and\s+)(?P<color2>{_COLOR_WORD}))?\s+"
     rf"(?:(?:(?!{_NOT_MODIFIER}\b)[a-z][a-z'-]*|{_QUANTITY})\s+){{0,2}}?)??"
-    rf"(?:(?:{_ADJECTIVE})\s+){{0,2}}?"
+    rf"(?:\b(?:{_ADJECTIVE})\s+){{0,2}}?"
     rf"\b(?P<name>{_CLASS})\b",
     re.IGNORECASE,
 )
@@ -219,7 +219,8 @@ _CLAUSE = re.compile(r",|;|:|\band\b|\bbut\b|\bwhile\b|\bwhereas\b|\bwith\b", re
 _SENTENCE = re.compile(r"[^.!?;\n]+")
 # Words that carry no object, relation or distance: not reported as skipped.
 _FUNCTION_WORDS = frozenset(
-    "a an the is am are was be being there here it its this that these those i i'm im me my "
+    "a an the another other is am are was be being there here it its this that these those "
+    "i i'm im me my "
     "we us our you your of to and or but with some any few several many lots lot one two three "
     "four five six seven eight nine ten just right directly immediately exactly about around "
     "roughly approximately maybe perhaps probably also too very quite really so then see can "
