@@ -84,6 +84,7 @@ def scale(localizer: Localizer, sizes: list[int], nprobes: list[int], texts: lis
             t = time.perf_counter()
             index = cell_search_index(cells, approximate_above=above)
             build = time.perf_counter() - t
+            size = int(faiss.serialize_index(index).nbytes)
             settings = [None] if name == "exact" else nprobes
             for nprobe in settings:
                 if nprobe is not None:
@@ -97,7 +98,7 @@ def scale(localizer: Localizer, sizes: list[int], nprobes: list[int], texts: lis
                 key = name if nprobe is None else f"ivf_nprobe_{nprobe}"
                 row[key] = {
                     "build_seconds": build,
-                    "index_bytes": int(faiss.serialize_index(index).nbytes),
+                    "index_bytes": size,
                     **percentiles(times[10:]),
                     "tops": tops,
                 }

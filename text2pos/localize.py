@@ -155,8 +155,7 @@ def cell_search_index(
     """A faiss inner-product index over unit cell embeddings (N, D): exact (``IndexFlatIP``)
     up to ``approximate_above`` cells; above, an inverted file (``IndexIVFFlat``, about
     4 sqrt(N) lists found by k-means on a seeded sample, ``nprobe`` of them searched per
-    query: at 1 000 000 cells 192 of 4 000 lists, the same top-10 as exact search for every
-    test query, in 4.4 ms instead of 104 ms; ``benchmarks/localize.py --cells``)."""
+    query; chosen by ``benchmarks/localize.py --cells``, README "Localization")."""
     # faiss is imported after torch on purpose: torch loads its OpenMP runtime globally
     # and faiss then shares it. Imported first, faiss keeps its own runtime, whose
     # spinning threads fight torch's for the cores (README, "Localization").

@@ -86,10 +86,15 @@ _COLOR_PHRASE = (
 )
 # A colour said apart from its object: "a bus stop, a dark grey one", "bollards, both
 # green", "the sidewalk on the south side is dark grey".
+# (kind, pattern); kinds: "one" (of the singular object before it), "all" (of the object
+# before it), "predicate" (of its clause's one object).
 _COLOR_APART = [
-    re.compile(rf"^\s*(?:a|an|the)\s+{_COLOR_PHRASE}\s+one\b", re.IGNORECASE),
-    re.compile(rf"^\s*(?:both|all)\s+{_COLOR_PHRASE}\s*$", re.IGNORECASE),
-    re.compile(rf"\b(?:is|are)\s+(?:all\s+|both\s+)?{_COLOR_PHRASE}\s*[.!]?\s*$", re.IGNORECASE),
+    (kind, re.compile(pattern, re.IGNORECASE))
+    for kind, pattern in [
+        ("one", rf"^\s*(?:a|an|the)\s+{_COLOR_PHRASE}\s+one\b"),
+        ("all", rf"^\s*(?:both|all)\s+{_COLOR_PHRASE}\s*$"),
+        ("predicate", rf"\b(?:is|are)\s+(?:all\s+|both\s+)?{_COLOR_PHRASE}\s*[.!]?\s*$"),
+    ]
 ]
 _DIR = r"((?:north|south|east|west)(?:ern)?(?:[\s-]?(?:north|south|east|west)(?:ern)?)?)"
 _SELF = (
@@ -451,7 +456,8 @@ def _read_sentence(
     """The hints and skipped words of one sentence (spans within it); ``before``: the
     relation of the last hint of the sentences before it, if any (what "behind it" refers
     to at a sentence's start). Cached: descriptions repeat sentences ("I'm on the
-    pavement.", every template hint), and reading one costs about 0.2 ms."""
+    pavement.", every template hint), and reading one is the reader's whole cost (README,
+    "Localization")."""
     p = _parse(sentence)
     hints: list[Hint] = []
     kinds: list[str | None] = []  # the kind of cue each hint took
@@ -628,18 +634,17 @@ def _colors_said_apart(p: _Parse, hints: list[Hint]) -> list[tuple[int, int]]:
     objects without one (``hints`` changed in place); returns the spans they took."""
     spans = []
     for c, (a, b) in enumerate(p.clauses):
-        for pattern in _COLOR_APART:
+        for kind, pattern in _COLOR_APART:
             found = pattern.search(p.sentence[a:b])
             if not found:
                 continue
-            if pattern is _COLOR_APART[2]:  # "the sidewalk ... is dark grey": its subject
+            if kind == "predicate":  # "the sidewalk ... is dark grey": its subject
                 subject = [j for j, m in enumerate(p.mentions) if p.clause_of(m.start) == c]
                 j = subject[0] if len(subject) == 1 else None
             else:  # "a bus stop, a dark grey one", "bollards, both green": the one before
                 before = [j for j, m in enumerate(p.mentions) if m.end <= a]
-                one = pattern is _COLOR_APART[0]
                 singular = bool(before) and p.mentions[before[-1]].name.lower() in _SINGULAR
-                j = before[-1] if before and (singular or not one) else None
+                j = before[-1] if before and (singular or kind == "all") else None
             if j is None or hints[j].color is not None:
                 continue
             colors = [g for g in (found.group("color1"), found.group("color2")) if g]
