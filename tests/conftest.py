@@ -77,3 +77,18 @@ def tiny_models(tiny_data, tiny_pointnet) -> tuple[Path, Path]:
         config.replace(config.FINE_PRESETS["paper"], epochs=2), tiny_data, tiny_pointnet, run
     )
     return coarse_path, fine_path
+
+
+@pytest.fixture(scope="session")
+def tiny_calibrated(tiny_data, tiny_models, tiny_pointnet, tmp_path_factory):
+    """Copies of the tiny models with a calibration fitted beside them: (coarse, fine,
+    calibration.json)."""
+    import shutil
+
+    from text2pos.evaluation import calibrate
+
+    run = tmp_path_factory.mktemp("calibrated")
+    for path in (*tiny_models, tiny_pointnet):
+        shutil.copy(path, run / path.name)
+    coarse, fine = run / "coarse.pt", run / "fine.pt"
+    return coarse, fine, calibrate.main(config.CalibrateConfig(), tiny_data, coarse, fine, run)

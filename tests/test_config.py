@@ -91,3 +91,28 @@ def test_version_1_checkpoints_load(tmp_path):
     loaded, conf, _ = load_model(tmp_path / "coarse.pt", "coarse")
     assert conf == best
     assert loaded.temperature().item() == pytest.approx(model.temperature().item())
+
+
+def test_learning_rate_schedule_warms_up_and_decays_to_zero() -> None:
+    from text2pos.config import CoarseConfig
+    from text2pos.training.loop import learning_rate_schedule
+
+    def factors(conf: CoarseConfig, steps_per_epoch: int) -> list[float]:
+        optimizer = torch.optim.SGD([torch.nn.Parameter(torch.zeros(1))], lr=1.0)
+        schedule = learning_rate_schedule(optimizer, conf, steps_per_epoch)
+        out = []
+        for _ in range(conf.epochs * steps_per_epoch):
+            out.append(optimizer.param_groups[0]["lr"])
+            optimizer.step()
+            schedule.step()
+        return out
+
+    assert factors(CoarseConfig(epochs=2), 5) == [1.0] * 10
+    lr = factors(CoarseConfig(epochs=4, schedule="cosine", warmup_epochs=1), 10)
+    assert lr[:10] == pytest.approx([(i + 1) / 10 for i in range(10)])
+    assert all(a >= b for a, b in zip(lr[9:], lr[10:]))  # never rises after the warm-up
+    assert lr[-1] < 0.01
+    with pytest.raises(ConfigError, match="schedule"):
+        CoarseConfig(schedule="step")
+    with pytest.raises(ConfigError, match="warmup_epochs"):
+        CoarseConfig(epochs=2, warmup_epochs=3)

@@ -9,11 +9,11 @@ import pytest
 
 
 @pytest.fixture(scope="module")
-def service(tiny_data, tiny_models):
+def service(tiny_data, tiny_calibrated):
     from text2pos.localize import Localizer
     from text2pos.service.app import create_app
 
-    coarse, fine = tiny_models
+    coarse, fine, _ = tiny_calibrated  # the answers carry their confidence
     localizer = Localizer.load(tiny_data, coarse, fine)
     return localizer, create_app(localizer, tiny_data, max_points=5000)
 
@@ -43,6 +43,8 @@ def test_localize_answers(service, client):
     for got, want in zip(body["answers"], direct):
         assert got["cell_id"] == want.cell_id and got["rank"] == want.rank
         assert got["x"] == pytest.approx(want.x) and got["score"] == pytest.approx(want.score)
+        assert got["p_within"] == pytest.approx(want.p_within)
+        assert set(got["p_within"]) == {"5", "10"}
         x0, y0, x1, y1 = got["box"]
         assert x1 - x0 == pytest.approx(30.0) and x0 - 1 <= got["x"] <= x1 + 1
 
@@ -191,6 +193,8 @@ def test_page_in_headless_chromium(server, service, tmp_path):
         page.click("#submit")
         page.wait_for_function(BEST_GUESS)
         assert page.locator("#answers li.answer").count() == 5
+        assert "% within 10 m" in page.locator("#status").inner_text()
+        assert "% within 10 m" in page.locator("#answers li.answer").first.inner_text()
         # the map has red (top-1) marker pixels where the answer is drawn
         red = page.evaluate(
             """() => { const c = document.querySelector('#canvas');

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from text2pos import config as config_module
 from text2pos.errors import InputError
+from text2pos.io import read_json
 
 
 def _synth(args: argparse.Namespace) -> None:
@@ -31,19 +32,10 @@ def _prepare_conf(args: argparse.Namespace) -> config_module.PrepareConfig:
         "seed": args.seed,
     }
     if args.splits:
-        overrides["splits"] = _read_json(Path(args.splits))
+        overrides["splits"] = read_json(Path(args.splits))
     overrides = {k: v for k, v in overrides.items() if v is not None}
     overrides.update(config_module.parse_overrides(args.set or []))
     return config_module.replace(config_module.PrepareConfig(), **overrides)
-
-
-def _read_json(path: Path):
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(f"{path}: does not exist") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise InputError(f"{path}: not JSON ({error})") from None
 
 
 def _prepare(args: argparse.Namespace) -> None:
@@ -131,8 +123,29 @@ def _evaluate(args: argparse.Namespace) -> None:
     conf = config_module.replace(config_module.EvaluateConfig(), **_overrides(args))
     conf = config_module.replace(conf, ablations=args.ablations, phrasing=args.phrasing)
     fine = Path(args.fine) if args.fine else None
-    path = evaluate.main(conf, Path(args.data), Path(args.coarse), fine, args.split, Path(args.out))
+    calibration = Path(args.calibration) if args.calibration else None
+    path = evaluate.main(
+        conf, Path(args.data), Path(args.coarse), fine, args.split, Path(args.out), calibration
+    )
     print(f"wrote {path}")
+
+
+def _calibrate(args: argparse.Namespace) -> None:
+    from text2pos.evaluation import calibrate
+
+    _check_device(args.device)
+    conf = config_module.replace(config_module.CalibrateConfig(), **_overrides(args))
+    fine = Path(args.fine) if args.fine else None
+    out = Path(args.out) if args.out else (fine or Path(args.coarse)).parent
+    calibrate.main(conf, Path(args.data), Path(args.coarse), fine, out)
+
+
+def _calibration_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--calibration",
+        help="calibration.json of text2pos calibrate (default: the one beside --fine, "
+        "if fitted for these checkpoints)",
+    )
 
 
 def _index_argument(p: argparse.ArgumentParser) -> None:
@@ -159,6 +172,7 @@ def _load_localizer(args: argparse.Namespace):
         split=args.split,
         device=args.device or "cpu",
         approximate_above=args.approximate_above,
+        calibration=Path(args.calibration) if args.calibration else None,
     )
 
 
@@ -181,9 +195,16 @@ def _localize(args: argparse.Namespace) -> None:
         print("  skipped: " + ", ".join(repr(w) for w in reading.skipped_words()))
     for warning in reading.warnings + result.warnings:
         print(f"  note: {warning}")
-    print("\n| rank | x (m) | y (m) | scene | cell | score |\n|---|---|---|---|---|---|")
+    sure = result[0].p_within is not None
+    head = "| rank | x (m) | y (m) | scene | cell | score |" + (
+        " " + " | ".join(f"within {d} m" for d in result[0].p_within) + " |" if sure else ""
+    )
+    print("\n" + head + "\n" + "|---" * head.count(" | ") + "|---|")
     for a in result:
-        print(f"| {a.rank} | {a.x:.1f} | {a.y:.1f} | {a.scene} | {a.cell_id} | {a.score:.3f} |")
+        row = f"| {a.rank} | {a.x:.1f} | {a.y:.1f} | {a.scene} | {a.cell_id} | {a.score:.3f} |"
+        if sure:
+            row += " " + " | ".join(f"{p:.0%}" for p in a.p_within.values()) + " |"
+        print(row)
 
 
 def _serve(args: argparse.Namespace) -> None:
@@ -324,8 +345,20 @@ def build_parser() -> argparse.ArgumentParser:
         "generator and read back (the *_free rows), with the reader's accuracy",
     )
     p.add_argument("--seed", type=int, help="seed of the random variants and figure picks")
+    _calibration_argument(p)
     p.add_argument("--set", action="append", metavar="KEY=JSON", help="any EvaluateConfig field")
     p.set_defaults(func=_evaluate)
+
+    p = sub.add_parser(
+        "calibrate",
+        help="fit how sure an answer is (P within 5/10 m) on the validation split",
+        formatter_class=fmt,
+    )
+    _pipeline_arguments(p, "RUN/fine.pt (without it: the retrieved cells' centres)")
+    p.add_argument("--out", help="folder for calibration.json (default: beside --fine)")
+    p.add_argument("--seed", type=int, help="seed of the phrasings and hint subsets")
+    p.add_argument("--set", action="append", metavar="KEY=JSON", help="any CalibrateConfig field")
+    p.set_defaults(func=_calibrate)
 
     p = sub.add_parser(
         "localize", help="find where a description places you in a map", formatter_class=fmt
@@ -338,6 +371,7 @@ def build_parser() -> argparse.ArgumentParser:
     _pipeline_arguments(p, "RUN/fine.pt (without it: the retrieved cells' centres)")
     p.add_argument("--split", help="search one split's scenes only (default: all)")
     _index_argument(p)
+    _calibration_argument(p)
     p.add_argument("--k", type=int, default=10, help="answers to return")
     p.add_argument(
         "--heading",
@@ -353,6 +387,7 @@ def build_parser() -> argparse.ArgumentParser:
     _pipeline_arguments(p, "RUN/fine.pt (without it: the retrieved cells' centres)")
     p.add_argument("--split", help="serve one split's scenes only (default: all)")
     _index_argument(p)
+    _calibration_argument(p)
     p.add_argument("--host", default="127.0.0.1")
     p.add_argument("--port", type=int, default=8000)
     p.set_defaults(func=_serve)

@@ -260,6 +260,13 @@ class CoarseModelConfig:
             raise ConfigError(f"text_encoder: {self.text_encoder!r} is not lstm or sentence")
 
 
+def _check_schedule(conf) -> None:
+    if conf.schedule not in ("constant", "cosine"):
+        raise ConfigError(f"schedule: {conf.schedule!r} is not constant or cosine")
+    if not 0.0 <= conf.warmup_epochs <= conf.epochs:
+        raise ConfigError(f"warmup_epochs: {conf.warmup_epochs} is not in [0, epochs]")
+
+
 def _check_shares(conf) -> None:
     for name in ("phrasing_share", "omit_color", "omit_relation"):
         value = getattr(conf, name)
@@ -289,11 +296,16 @@ class CoarseConfig:
     # "The pose is near a gray pole.").
     omit_color: float = 0.0
     omit_relation: float = 0.0
+    # Learning rate: "constant" (the paper), or "cosine": a linear warm-up over the first
+    # ``warmup_epochs`` and a cosine decay to zero over the rest.
+    schedule: str = "constant"
+    warmup_epochs: float = 0.0
     seed: int = 0
     device: str = "cpu"
 
     def __post_init__(self) -> None:
         _check_shares(self)
+        _check_schedule(self)
 
 
 COARSE_PRESETS: dict[str, CoarseConfig] = {
@@ -359,6 +371,30 @@ FINE_PRESETS: dict[str, FineConfig] = {
     # out as in the coarse preset.
     "best": FineConfig(omit_color=0.2, omit_relation=0.1),
 }
+
+
+@dataclass(frozen=True)
+class CalibrateConfig:
+    """Fitting how sure an answer is (``evaluation.calibrate``) on the validation split:
+    its descriptions in the template, and rewritten by the training phrasing generator
+    (never the held-out one, which the evaluation uses) with a random ``min_hints``..all
+    of their hints, as people give fewer."""
+
+    distances_m: tuple[float, ...] = (5.0, 10.0)
+    phrasings: tuple[str, ...] = ("template", "training")
+    min_hints: int = 2
+    batch_size: int = 512
+    seed: int = 0
+    device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        if not self.distances_m or min(self.distances_m) <= 0:
+            raise ConfigError("distances_m: give positive distances")
+        unknown = set(self.phrasings) - {"template", "training"}
+        if unknown or not self.phrasings:
+            raise ConfigError(f"phrasings: unknown {sorted(unknown)}; use template, training")
+        if self.min_hints < 1:
+            raise ConfigError("min_hints must be at least 1")
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from text2pos.errors import InputError
+
 
 @contextlib.contextmanager
 def atomic_path(path: Path, suffix: str = "") -> Iterator[Path]:
@@ -38,6 +40,17 @@ def write_bytes(path: Path, data: bytes) -> Path:
 
 def write_text(path: Path, text: str) -> Path:
     return write_bytes(path, text.encode())
+
+
+def read_json(path: Path) -> Any:
+    """A JSON file's value; a missing or malformed file is a one-line ``InputError``."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError(f"{path}: does not exist") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise InputError(f"{path}: not JSON ({error})") from None
 
 
 def write_json(path: Path, value: Any, sort_keys: bool = True) -> Path:

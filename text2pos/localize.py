@@ -36,20 +36,24 @@ from text2pos.inputs.database import (
 )
 from text2pos.inputs.features import file_digest
 from text2pos.inputs.text import TextInputs, read_sentence_cache
-from text2pos.io import save_npz
+from text2pos.io import read_json, save_npz
 from text2pos.language.reader import Reading, read_description
+from text2pos.models.calibration import CONTEXT, Calibration, answer_features
 from text2pos.models.checkpoint import load_model
 from text2pos.models.coarse import CoarseModel
 from text2pos.models.fine import FineModel
 from text2pos.models.text import LSTMTextEncoder, encode_tokens, tokenize
 
 MAX_K = 100
+# Below this probability of its best answer lying within the calibration's largest
+# distance, a description "fits nowhere well" (a warning with the answers).
+FITS_NOWHERE = 0.1
 
 
 @dataclass(frozen=True)
 class Answer:
     """One ranked answer: world position (metres), the cell it lies in, the cell's score
-    (cosine similarity of description and cell, in [-1, 1])."""
+    (cosine similarity of description and cell, in [-1, 1]) and how sure it is."""
 
     rank: int
     x: float
@@ -58,6 +62,9 @@ class Answer:
     cell_id: str
     cell_index: int
     score: float
+    # the probability that the answer lies within d metres of the truth, per d ("5", "10"),
+    # from the calibration (``models.calibration``); None without one
+    p_within: dict[str, float] | None = None
 
     @property
     def xy(self) -> tuple[float, float]:
@@ -193,8 +200,13 @@ class Localizer:
         fine_text: TextInputs | None = None,
         device: str = "cpu",
         approximate_above: int = APPROXIMATE_ABOVE,
+        calibration: Calibration | None = None,
+        calibration_problem: str | None = None,
     ) -> None:
         self.database, self.device = database, device
+        self.calibration = calibration
+        # said with every answer: why a calibration beside the checkpoints is not used
+        self.calibration_problem = calibration_problem
         self.coarse, self.coarse_text = coarse, coarse_text
         self.fine, self.fine_text = fine, fine_text
         if coarse_text.kind == "lstm":
@@ -217,9 +229,12 @@ class Localizer:
         device: str = "cpu",
         pointnet: Path | None = None,
         approximate_above: int = APPROXIMATE_ABOVE,
+        calibration: Path | None = None,
     ) -> Localizer:
         """Models and the cell database of ``data`` (all scenes, or one split's); the coarse
-        search is approximate above ``approximate_above`` cells (``cell_search_index``)."""
+        search is approximate above ``approximate_above`` cells (``cell_search_index``).
+        ``calibration``: the answers' confidence (``text2pos calibrate``); by default
+        ``calibration.json`` beside the fine checkpoint, if there is one."""
         data, coarse = Path(data), Path(coarse)
         splits = schema.read_splits(data)
         if split is None:
@@ -250,6 +265,7 @@ class Localizer:
             fine_text,
             device,
             approximate_above,
+            *load_calibration(calibration, coarse, None if fine is None else Path(fine)),
         )
 
     @property
@@ -287,6 +303,23 @@ class Localizer:
             return self.database.cell_center_w[cells]
         return self.fine_outputs(hints, cells)["xy"]
 
+    def refine_with_features(
+        self, hints: list[list[str]], cells: np.ndarray, scores: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``refine``'s positions (Q, k, 2) and the calibration's features of each answer
+        (Q, k, F) (``models.calibration.answer_features``), from the cells' scores (Q, k)."""
+        matched = confidence = None
+        if self.fine is None:
+            xy = self.database.cell_center_w[cells]
+        else:
+            out = self.fine_outputs(hints, cells)
+            xy = out["xy"]
+            if "matches" in out:
+                matched = (out["matches"] >= 0).mean(-1)
+                confidence = out["confidence"].mean(-1)
+        num_hints = np.array([len(h) for h in hints])
+        return xy, answer_features(scores, xy, matched, confidence, num_hints)
+
     @torch.no_grad()
     def fine_outputs(
         self, hints: list[list[str]], cells: np.ndarray, batch: int = 512
@@ -295,14 +328,16 @@ class Localizer:
 
         Returns ``xy`` (Q, k, 2) world positions, ``rows`` (Q, k, N) the object rows it saw
         (-1: padding), and for the matcher ``matches`` (Q, k, H) (positions in ``rows``,
-        -1: none) and ``matched_mean_xy`` (Q, k, 2), the mean centre of the matched
-        instances (the cell centre when nothing matched)."""
+        -1: none), ``confidence`` (Q, k, H) (each hint's best assignment) and
+        ``matched_mean_xy`` (Q, k, 2), the mean centre of the matched instances (the cell
+        centre when nothing matched)."""
         db, n = self.database, self.fine.conf.max_instances
         q, k = cells.shape
         h = len(hints[0]) if hints else 0
         xy, mean_xy = np.zeros((q, k, 2)), np.zeros((q, k, 2))
         rows_out = np.full((q, k, n), -1, np.int64)
         matches = np.full((q, k, h), -1, np.int64)
+        confidence = np.zeros((q, k, h), np.float32)
         step = max(1, batch // k)
         for i in range(0, q, step):
             part = slice(i, i + step)
@@ -321,6 +356,7 @@ class Localizer:
             if "matches" in out:
                 m = out["matches"].cpu().numpy()
                 matches[part] = m.reshape(-1, k, h)
+                confidence[part] = out["confidence"].cpu().numpy().reshape(-1, k, h)
                 centers = objects["center"][..., :2].numpy()
                 picked = np.take_along_axis(centers, np.maximum(m, 0)[..., None], axis=1)
                 count = (m >= 0).sum(1, keepdims=True)
@@ -331,6 +367,7 @@ class Localizer:
         result = {"xy": xy, "rows": rows_out}
         if self.fine.conf.kind == "matcher":
             result["matches"] = matches
+            result["confidence"] = confidence
             result["matched_mean_xy"] = mean_xy
         return result
 
@@ -350,8 +387,23 @@ class Localizer:
         ):
             raise InputError(f"k: {k!r} is not a whole number in 1..{min(MAX_K, self.num_cells)}")
         hints = reading.canonical()
-        cells, scores = self.retrieve([hints], k)
-        positions = self.refine([hints], cells)
+        warnings = self._unseen_words(hints)
+        if self.calibration_problem:
+            warnings.append(f"no confidence: {self.calibration_problem}")
+        # the confidence of an answer looks at the first CONTEXT answers
+        context = k if self.calibration is None else max(k, min(CONTEXT, self.num_cells))
+        cells, scores = self.retrieve([hints], context)
+        positions, features = self.refine_with_features([hints], cells, scores)
+        p_within = [None] * k
+        if self.calibration is not None:
+            probability = {d: p[0, :k] for d, p in self.calibration.probabilities(features).items()}
+            p_within = [{d: float(p[r]) for d, p in probability.items()} for r in range(k)]
+            farthest = max(probability, key=float)
+            if probability[farthest].max() < FITS_NOWHERE:
+                warnings.append(
+                    f"fits nowhere well: no answer is within {farthest} m with a probability of "
+                    f"{FITS_NOWHERE:.0%} or more (best {probability[farthest].max():.0%})"
+                )
         answers = [
             Answer(
                 rank=r + 1,
@@ -361,10 +413,11 @@ class Localizer:
                 cell_id=str(self.cell_ids[c]),
                 cell_index=int(c),
                 score=float(scores[0, r]),
+                p_within=p_within[r],
             )
-            for r, c in enumerate(cells[0])
+            for r, c in enumerate(cells[0, :k])
         ]
-        return Localization(reading, answers, self._unseen_words(hints))
+        return Localization(reading, answers, warnings)
 
     def _unseen_words(self, hints: list[str]) -> list[str]:
         """Warnings for the words of the hints that the training hints never had: the
@@ -379,6 +432,35 @@ class Localizer:
             "not in the training hints, read by the models as unknown: "
             + ", ".join(repr(w) for w in unseen)
         ]
+
+
+def load_calibration(
+    path: Path | None, coarse: Path, fine: Path | None
+) -> tuple[Calibration | None, str | None]:
+    """The calibration at ``path`` (an error if it is missing, malformed or was fitted for
+    other checkpoints), or without ``path`` the one beside ``fine`` if it holds for these
+    checkpoints; None otherwise (the answers then carry no confidence), with the reason
+    when a calibration beside ``fine`` holds for other checkpoints."""
+    explicit = path is not None
+    if path is None:
+        if fine is None or not (fine.parent / "calibration.json").is_file():
+            return None, None
+        path = fine.parent / "calibration.json"
+    path = Path(path)
+    calibration = Calibration.from_dict(read_json(path), str(path))
+    expected = {"coarse": file_digest(coarse)}
+    if fine is not None:
+        expected["fine"] = file_digest(fine)
+    if calibration.fitted_for != expected:
+        problem = (
+            f"{path}: fitted for other checkpoints than {coarse}"
+            + ("" if fine is None else f" and {fine}")
+            + "; run text2pos calibrate again"
+        )
+        if explicit:
+            raise InputError(problem)
+        return None, problem
+    return calibration, None
 
 
 def cell_index(

@@ -38,3 +38,25 @@ def match_precision_recall(predicted: np.ndarray, truth: np.ndarray) -> dict[str
         "precision": float(correct / max((predicted >= 0).sum(), 1)),
         "recall": float(correct / max((truth >= 0).sum(), 1)),
     }
+
+
+def reliability(
+    probability: np.ndarray, outcome: np.ndarray, bins: int = 10
+) -> dict[str, float | list]:
+    """Calibration of predicted probabilities against what happened (both flattened), in
+    ``bins`` equal-width bins of probability: per bin the count, the mean probability and
+    the observed share; and the expected calibration error (ECE), the count-weighted mean
+    gap between the two."""
+    p = np.asarray(probability, np.float64).ravel()
+    y = np.asarray(outcome, np.float64).ravel()
+    which = np.minimum((p * bins).astype(int), bins - 1)
+    count = np.bincount(which, minlength=bins)
+    mean_p = np.bincount(which, p, bins) / np.maximum(count, 1)
+    share = np.bincount(which, y, bins) / np.maximum(count, 1)
+    ece = float((count * np.abs(mean_p - share)).sum() / max(len(p), 1))
+    return {
+        "ece": ece,
+        "count": count.tolist(),
+        "mean_probability": mean_p.tolist(),
+        "observed": share.tolist(),
+    }

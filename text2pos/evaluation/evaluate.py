@@ -3,7 +3,9 @@
 Predictions come first (``EVAL/predictions.npz``: per query the top-k cells, their scores,
 the coarse and fine estimates and their errors), then the scores
 (``EVAL/summaries.json``), the report in the paper's layout (``EVAL/report.md``) and the
-figures (``EVAL/top3.png``, ``EVAL/recall_vs_threshold.png``).
+figures (``EVAL/top3.png``, ``EVAL/recall_vs_threshold.png``, and with a calibration
+``EVAL/calibration.png``: how well the answers' probabilities of lying within 5 m and
+10 m fit what happened).
 
 Variants (recall at top-k within eps metres):
 - ``coarse``: the centre of each retrieved cell; ``fine``: the full pipeline.
@@ -36,10 +38,11 @@ from text2pos.evaluation import plots
 from text2pos.evaluation.report import markdown_report
 from text2pos.inputs.database import CellDatabase, description_hints, hint_positions
 from text2pos.io import save_npz, write_json, write_text
-from text2pos.language.phrasing import Phrased, held_out, reader_accuracy
+from text2pos.language.phrasing import Described, Phrased, held_out, reader_accuracy
 from text2pos.language.reader import Hint, read_description
 from text2pos.localize import Localizer
-from text2pos.metrics import eps_key, errors_m, match_precision_recall, recall_at
+from text2pos.metrics import eps_key, errors_m, match_precision_recall, recall_at, reliability
+from text2pos.models.calibration import FEATURES, Calibration
 
 
 def _nearest_in_cells(db: CellDatabase, cells: np.ndarray, truth_xy: np.ndarray) -> np.ndarray:
@@ -71,6 +74,7 @@ def predict(
     q = db.num_descriptions
     top, scores = np.zeros((q, k), np.int64), np.full((q, k), -np.inf, np.float32)
     fine_xy = np.zeros((q, k, 2))
+    features = np.zeros((q, k, len(FEATURES)))
     by_count: dict[int, list[int]] = {}  # a batch holds descriptions of as many hints
     for d, h in enumerate(hints):
         if h:
@@ -84,7 +88,7 @@ def predict(
         batch = [hints[d] for d in part]
         cells, s = localizer.retrieve(batch, k)
         top[part], scores[part] = cells, s
-        fine_xy[part] = localizer.refine(batch, cells)
+        fine_xy[part], features[part] = localizer.refine_with_features(batch, cells, s)
     truth_xy = db.desc_pose_w
     answered = np.array([bool(h) for h in hints])[:, None]
     same = (db.cell_scene[top] == db.cell_scene[db.desc_cell][:, None]) & answered
@@ -99,21 +103,22 @@ def predict(
         "fine_xy": fine_xy,
         "coarse_error_m": errors_m(coarse_xy, truth_xy, same),
         "fine_error_m": errors_m(fine_xy, truth_xy, same),
+        "answer_features": features,
     }
+
+
+def described_hints(db: CellDatabase) -> list[list[Described]]:
+    """Every description's hints as (class, colour, relation)."""
+    return [
+        [(h.class_name, h.color, h.relation) for s in template for h in read_description(s).hints]
+        for template in description_hints(db, np.arange(db.num_descriptions))
+    ]
 
 
 def held_out_phrasings(db: CellDatabase, seed: int) -> list[Phrased]:
     """Every description of the database rewritten by the held-out generator (seeded)."""
     rng = np.random.default_rng([seed, 2])
-    out = []
-    for template in description_hints(db, np.arange(db.num_descriptions)):
-        truth = [
-            (h.class_name, h.color, h.relation)
-            for sentence in template
-            for h in read_description(sentence).hints
-        ]
-        out.append(held_out(truth, rng))
-    return out
+    return [held_out(truth, rng) for truth in described_hints(db)]
 
 
 def free_phrasing(
@@ -218,12 +223,43 @@ def fine_stage(db: CellDatabase, out: dict[str, np.ndarray], conf: EvaluateConfi
     return result
 
 
+def calibration_of(
+    calibration: Calibration, predictions: dict[str, dict[str, np.ndarray]]
+) -> tuple[dict, dict]:
+    """How well the answers' probabilities (``Localizer``'s calibration) fit what happened,
+    per variant (``{"fine": predict(...), "fine_free": ...}``) and distance: the
+    reliability (``metrics.reliability``) of the best answers and of all top-k answers;
+    and the best answers' probabilities and outcomes for the reliability diagram."""
+    table: dict = {}
+    best: dict = {}
+    for name, p in predictions.items():
+        probability = calibration.probabilities(p["answer_features"])
+        for distance, prob in probability.items():
+            within = p["fine_error_m"] < float(distance)
+            table.setdefault(name, {})[distance] = {
+                "best_answer": reliability(prob[:, 0], within[:, 0]),
+                "all_answers": reliability(prob, within),
+            }
+            best.setdefault(name, {})[distance] = (prob[:, 0], within[:, 0])
+    return table, best
+
+
 def main(
-    conf: EvaluateConfig, data: Path, coarse: Path, fine: Path | None, split: str, out: Path
+    conf: EvaluateConfig,
+    data: Path,
+    coarse: Path,
+    fine: Path | None,
+    split: str,
+    out: Path,
+    calibration: Path | None = None,
 ) -> Path:
-    """Evaluate and write ``out/summaries.json`` (and the files above); returns its path."""
+    """Evaluate and write ``out/summaries.json`` (and the files above); returns its path.
+    With a calibration (``calibration``, or the one beside ``fine``) also how well the
+    answers' probabilities fit (``out/calibration.png``)."""
     out = Path(out)
-    localizer = Localizer.load(data, coarse, fine, split=split, device=conf.device)
+    localizer = Localizer.load(
+        data, coarse, fine, split=split, device=conf.device, calibration=calibration
+    )
     predictions = predict(localizer, conf)
     extra_errors, fine_ablation = ({}, None)
     if conf.ablations:
@@ -231,6 +267,7 @@ def main(
     out.mkdir(parents=True, exist_ok=True)
     arrays = {**predictions, **{f"{k}_error_m": v for k, v in extra_errors.items()}}
     reader = None
+    calibrated = {"fine": predictions}
     if conf.phrasing == "free":
         free_hints, written, reader = free_phrasing(
             held_out_phrasings(localizer.database, conf.seed)
@@ -243,6 +280,7 @@ def main(
             "fine_free_as_written": perfect["fine_error_m"],
         }
         extra_errors = {**free_errors, **extra_errors}
+        calibrated["fine_free"] = free
         arrays.update({f"{name}_error_m": e for name, e in free_errors.items()})
     save_npz(out / "predictions.npz", **arrays)
     recall = {
@@ -263,6 +301,9 @@ def main(
         summaries["reader"] = reader
     if fine_ablation is not None:
         summaries["fine_stage"] = fine_ablation
+    if localizer.calibration is not None:
+        summaries["calibration"], best = calibration_of(localizer.calibration, calibrated)
+        plots.reliability_diagram(best, out / "calibration.png")
     config_module.save(conf, out / "evaluate_config.json")
     report = markdown_report(summaries)
     write_text(out / "report.md", report)

@@ -16,6 +16,7 @@ from matplotlib.patches import Patch  # noqa: E402
 from text2pos.dataset.schema import Scene  # noqa: E402
 from text2pos.io import atomic_path  # noqa: E402
 from text2pos.labels import CLASS_COLORS  # noqa: E402
+from text2pos.metrics import reliability  # noqa: E402
 
 
 def _save(fig, path: Path) -> Path:
@@ -50,6 +51,48 @@ def ablation_curves(results: dict[str, dict[str, dict]], path: Path) -> Path:
         ax.set_ylim(0, 1)
         ax.grid(alpha=0.3)
     axes[0][-1].legend(fontsize=7, ncol=3, loc="lower right")
+    fig.tight_layout()
+    return _save(fig, Path(path))
+
+
+def reliability_diagram(
+    best: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]], path: Path, bins: int = 10
+) -> Path:
+    """One panel per distance: the observed share of best answers within it against their
+    predicted probability (``{variant: {distance: (probability, within)}}``), in
+    ``bins`` bins, the diagonal for perfect calibration, and the count per bin below."""
+    distances = list(next(iter(best.values())))
+    fig, axes = plt.subplots(
+        2,
+        len(distances),
+        figsize=(4.2 * len(distances), 5.2),
+        squeeze=False,
+        gridspec_kw={"height_ratios": [3, 1]},
+        sharex=True,
+    )
+    centres = (np.arange(bins) + 0.5) / bins
+    for j, distance in enumerate(distances):
+        ax, counts = axes[0][j], axes[1][j]
+        ax.plot([0, 1], [0, 1], ":", color="gray", label="perfect")
+        for i, (name, by_distance) in enumerate(best.items()):
+            r = reliability(*by_distance[distance], bins=bins)
+            filled = np.array(r["count"]) > 0
+            ax.plot(
+                np.array(r["mean_probability"])[filled],
+                np.array(r["observed"])[filled],
+                "o-",
+                color=f"C{i}",
+                label=f"{name} (ECE {r['ece']:.3f})",
+            )
+            counts.bar(centres + (i - 0.5) * 0.04, r["count"], width=0.04, color=f"C{i}")
+        ax.set_title(f"best answer within {distance} m")
+        ax.set_ylabel("observed share")
+        ax.set_xlim(0, 1)
+        ax.set_ylim(0, 1)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left")
+        counts.set_xlabel("predicted probability")
+        counts.set_ylabel("answers")
     fig.tight_layout()
     return _save(fig, Path(path))
 

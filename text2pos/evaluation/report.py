@@ -37,6 +37,19 @@ def markdown_report(summaries: dict) -> str:
             f"{reader['refused_descriptions']} descriptions refused. `fine_free_as_written`: "
             "the hints as the generator wrote them (a perfect reader)."
         )
+    calibration = summaries.get("calibration")
+    if calibration:
+        parts += [
+            "\n## How sure the answers are (expected calibration error, ECE)\n",
+            "| variant | within | ECE of the best answers | ECE of all top-k answers |",
+            "|---|---|---|---|",
+        ]
+        for name, by_distance in calibration.items():
+            for distance, r in by_distance.items():
+                parts.append(
+                    f"| {name} | {distance} m | {r['best_answer']['ece']:.3f} | "
+                    f"{r['all_answers']['ece']:.3f} |"
+                )
     fine_stage = summaries.get("fine_stage")
     if fine_stage:
         names = [n for n in ("cell_centre", "matched_mean", "fine") if n in fine_stage]

@@ -1,7 +1,7 @@
 """``text2pos serve``: FastAPI app over a loaded ``Localizer``.
 
 - ``POST /localize`` ``{"text": "...", "k": 10, "heading": null}``: the top-k answers
-  (world xy, cell id and box, score) and the description as read (its hints with their
+  (world xy, cell id and box, score, the probability of lying within 5 m and 10 m) and the description as read (its hints with their
   spans, class, colour, relation, distance and warnings; the words skipped);
 - ``GET /maps``: the districts and their extents; ``GET /maps/{scene}/points``: a
   subsample of a district's points with their classes, for the page's map;
@@ -75,6 +75,10 @@ class AnswerOut(BaseModel):
     scene: str
     cell_id: str
     score: float
+    p_within: dict[str, float] | None = Field(
+        description="probability that the answer lies within d metres of the truth, per d "
+        '("5", "10"); null without a calibration'
+    )
     box: list[float] = Field(description="the cell: x0, y0, x1, y1 (metres)")
 
 
@@ -202,6 +206,7 @@ def create_app(localizer: Localizer, data: Path, max_points: int = 60_000) -> Fa
                     scene=a.scene,
                     cell_id=a.cell_id,
                     score=a.score,
+                    p_within=a.p_within,
                     box=[float(v) for v in box],
                 )
             )

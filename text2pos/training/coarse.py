@@ -27,6 +27,7 @@ from text2pos.models.coarse import CoarseModel
 from text2pos.training import augment, distributed
 from text2pos.training.loop import (
     fit,
+    learning_rate_schedule,
     optimizer_step,
     run_extra,
     standardize_sentences,
@@ -98,6 +99,8 @@ def main(conf: CoarseConfig, data: Path, pointnet: Path, out: Path) -> Path:
     standardize_sentences(model.text, run)
     trained = distributed.wrap(model)
     optimizer = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=conf.lr)
+    steps_per_epoch = -(-train.num_descriptions // conf.batch_size) // run.world
+    schedule = learning_rate_schedule(optimizer, conf, steps_per_epoch)
     rotations = train.features.shape[0]
 
     def step(descriptions: np.ndarray) -> torch.Tensor:
@@ -121,7 +124,7 @@ def main(conf: CoarseConfig, data: Path, pointnet: Path, out: Path) -> Path:
             to_device(cell_inputs, conf.device),
             cells,
         )
-        return optimizer_step(optimizer, loss)
+        return optimizer_step(optimizer, loss, schedule)
 
     def validate() -> dict:
         cells_emb, desc_emb = embed_split(model, val, text, conf.device)

@@ -156,8 +156,34 @@ def run_extra(vocabulary: list[str], train: CellDatabase, pointnet: Path, out: P
     }
 
 
-def optimizer_step(optimizer: torch.optim.Optimizer, loss: torch.Tensor) -> torch.Tensor:
+def learning_rate_schedule(
+    optimizer: torch.optim.Optimizer, conf: Any, steps_per_epoch: int
+) -> torch.optim.lr_scheduler.LambdaLR:
+    """The factor on the learning rate at each optimizer step: 1 (``conf.schedule``
+    "constant"), or a linear warm-up over ``conf.warmup_epochs`` and a cosine decay to 0 at
+    the last step ("cosine")."""
+    total = max(1, conf.epochs * steps_per_epoch)
+    warmup = int(round(conf.warmup_epochs * steps_per_epoch))
+
+    def factor(step: int) -> float:
+        if conf.schedule == "constant":
+            return 1.0
+        if step < warmup:
+            return (step + 1) / warmup
+        progress = (step - warmup) / max(1, total - warmup)
+        return 0.5 * (1.0 + np.cos(np.pi * min(1.0, progress)))
+
+    return torch.optim.lr_scheduler.LambdaLR(optimizer, factor)
+
+
+def optimizer_step(
+    optimizer: torch.optim.Optimizer,
+    loss: torch.Tensor,
+    schedule: torch.optim.lr_scheduler.LRScheduler | None = None,
+) -> torch.Tensor:
     optimizer.zero_grad()
     loss.backward()
     optimizer.step()
+    if schedule is not None:
+        schedule.step()
     return loss.detach()

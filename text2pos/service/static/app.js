@@ -110,9 +110,10 @@ async function submit() {
     state.view = { ...state.view, cx: top.x, cy: top.y, scale: Math.max(state.view.scale, 4) };
     const second = result.answers[1];
     const margin = second ? ` (next best ${second.score.toFixed(3)})` : "";
+    const sure = top.p_within ? `${sureness(top)}, ` : "";
     status(
       `Best guess: x ${top.x.toFixed(1)} m, y ${top.y.toFixed(1)} m in ${top.scene}, ` +
-        `score ${top.score.toFixed(3)}${margin}; ${result.hints.length} hints read.`
+        `${sure}score ${top.score.toFixed(3)}${margin}; ${result.hints.length} hints read.`
     );
     draw();
   } catch (error) {
@@ -176,6 +177,13 @@ function describeHint(h) {
   return `${thing}; you are ${where}${distance}`;
 }
 
+// "73 % within 10 m": the answer's probability at the calibration's largest distance
+function sureness(a) {
+  const distances = Object.keys(a.p_within).sort((x, y) => Number(x) - Number(y));
+  const d = distances[distances.length - 1];
+  return `${Math.round(100 * a.p_within[d])} % within ${d} m`;
+}
+
 function listAnswers() {
   const list = $("answers");
   list.innerHTML = "";
@@ -183,7 +191,8 @@ function listAnswers() {
   state.answers.forEach((a) => {
     const item = document.createElement("li");
     item.className = a.rank === 1 ? "top answer" : "answer";
-    item.textContent = `${a.x.toFixed(1)}, ${a.y.toFixed(1)} m · cell ${a.cell_id} · score ${a.score.toFixed(3)}`;
+    const sure = a.p_within ? ` · ${sureness(a)}` : "";
+    item.textContent = `${a.x.toFixed(1)}, ${a.y.toFixed(1)} m${sure} · cell ${a.cell_id} · score ${a.score.toFixed(3)}`;
     const bar = document.createElement("span");
     bar.className = "bar";
     bar.style.width = `${Math.max(4, 60 * (1 - (best - a.score) * 4))}px`;

@@ -1,0 +1,213 @@
+"""How sure is an answer: the probability that it lies within 5 m (10 m) of the truth.
+
+A logistic model per distance, fitted on the validation split (``evaluation.calibrate``)
+from what the pipeline knows at inference, never the truth:
+- the answer's cell score, its gap to the best and to the next answer's score, the gap
+  between the two best scores, the scores' spread, the answer's rank;
+- how many of the other answers among the first ``CONTEXT`` lie within 5 m and 10 m of it
+  (cells overlap, so a right answer tends to be found by its neighbouring cells too);
+- the fine matcher's share of hints matched in the cell and their mean confidence;
+- the number of hints.
+Each distance has a model for the best answers and one for the others, on the features and
+their squares. Saved as plain JSON (feature names, standardization, weights), so it opens anywhere.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from text2pos.errors import InputError
+
+FORMAT = "text2pos-calibration/1"
+CONTEXT = 10  # the features of an answer look at the first CONTEXT answers
+FEATURES = (
+    "score",
+    "gap_to_best",
+    "gap_to_next",
+    "best_gap",
+    "score_spread",
+    "log_rank",
+    "support_5m",
+    "support_10m",
+    "matched_share",
+    "match_confidence",
+    "num_hints",
+)
+
+
+def answer_features(
+    scores: np.ndarray,
+    xy: np.ndarray,
+    matched_share: np.ndarray | None = None,
+    match_confidence: np.ndarray | None = None,
+    num_hints: np.ndarray | int = 6,
+) -> np.ndarray:
+    """The features (Q, K, F) of K ranked answers to each of Q descriptions, in the order of
+    ``FEATURES``.
+
+    ``scores`` (Q, K) the cell scores, best first (K >= 2 gives the gaps a meaning);
+    ``xy`` (Q, K, 2) the answers' positions in metres; ``matched_share`` and
+    ``match_confidence`` (Q, K) from the fine matcher (zeros without one); ``num_hints``
+    (Q,) or one number."""
+    scores = np.asarray(scores, np.float64)
+    q, k = scores.shape
+    context = min(CONTEXT, k)
+    top = scores[:, :context]
+    following = np.concatenate([scores[:, 1:], scores[:, -1:]], axis=1)
+    distance = np.linalg.norm(xy[:, :, None, :] - xy[:, None, :context, :], axis=-1)
+    # the answer itself is among the first CONTEXT (rank < CONTEXT): not its own support
+    itself = np.arange(k)[:, None] == np.arange(context)[None, :]
+    others = np.maximum(context - (np.arange(k) < context), 1)
+    support = {m: ((distance < m) & ~itself).sum(-1) / others for m in (5.0, 10.0)}  # (Q, K) shares
+    zeros = np.zeros((q, k))
+    columns = {
+        "score": scores,
+        "gap_to_best": scores[:, :1] - scores,
+        "gap_to_next": scores - following,
+        "best_gap": np.broadcast_to(scores[:, :1] - following[:, :1], (q, k)),
+        "score_spread": np.broadcast_to(top.std(1, keepdims=True), (q, k)),
+        "log_rank": np.broadcast_to(np.log1p(np.arange(k)), (q, k)),
+        "support_5m": support[5.0],
+        "support_10m": support[10.0],
+        "matched_share": zeros if matched_share is None else matched_share,
+        "match_confidence": zeros if match_confidence is None else match_confidence,
+        "num_hints": np.broadcast_to(np.asarray(num_hints, np.float64).reshape(-1, 1), (q, k)),
+    }
+    return np.stack([np.asarray(columns[name], np.float64) for name in FEATURES], axis=-1)
+
+
+def _expanded(features: np.ndarray) -> np.ndarray:
+    """The features and their squares: a logistic model on both fits the curved relation
+    of score and support to the outcome (measured: README, "How sure is an answer")."""
+    return np.concatenate([features, features**2], axis=-1)
+
+
+# Each distance has one model for the best answers and one for the others: their
+# relations to the features differ (one model for all leaves the best answers off by
+# twice as much).
+GROUPS = ("best", "others")
+
+
+class Calibration:
+    """Logistic models of P(answer within d metres) for each distance d, one for the best
+    answers and one for the others, on the features and their squares."""
+
+    def __init__(
+        self,
+        mean: np.ndarray,
+        scale: np.ndarray,
+        weights: dict[str, dict[str, np.ndarray]],
+        bias: dict[str, dict[str, float]],
+        fitted_for: dict[str, str] | None = None,
+        metrics: dict | None = None,
+    ) -> None:
+        self.mean, self.scale = np.asarray(mean, np.float64), np.asarray(scale, np.float64)
+        self.weights = {
+            d: {g: np.asarray(w, np.float64) for g, w in by_group.items()}
+            for d, by_group in weights.items()
+        }
+        self.bias = {d: {g: float(b) for g, b in by_group.items()} for d, by_group in bias.items()}
+        self.fitted_for = dict(fitted_for or {})  # the checkpoints' digests
+        self.metrics = dict(metrics or {})
+
+    @property
+    def distances(self) -> list[str]:
+        return list(self.weights)
+
+    def probabilities(self, features: np.ndarray) -> dict[str, np.ndarray]:
+        """``{distance: P(within it)}`` (Q, K) from the features (Q, K, F) of K ranked
+        answers (the first is the best)."""
+        z = (_expanded(features) - self.mean) / self.scale
+        out = {}
+        for d, by_group in self.weights.items():
+            logit = np.concatenate(
+                [
+                    z[:, :1] @ by_group["best"] + self.bias[d]["best"],
+                    z[:, 1:] @ by_group["others"] + self.bias[d]["others"],
+                ],
+                axis=1,
+            )
+            out[d] = 1.0 / (1.0 + np.exp(-logit))
+        return out
+
+    @classmethod
+    def fit(cls, features: np.ndarray, within: dict[str, np.ndarray], seed: int = 0) -> Calibration:
+        """Fit on the features (S, K, F) of S descriptions' K ranked answers (K >= 2) and,
+        per distance, whether each answer lay within it (S, K)."""
+        from sklearn.linear_model import LogisticRegression
+
+        if not len(features):
+            raise InputError("calibration: no answers to fit on")
+        x = _expanded(np.asarray(features, np.float64))
+        flat = x.reshape(-1, x.shape[-1])
+        mean = flat.mean(0)
+        scale = np.where(flat.std(0) > 1e-9, flat.std(0), 1.0)
+        z = (x - mean) / scale
+        weights: dict = {}
+        bias: dict = {}
+        for distance, label in within.items():
+            label = np.asarray(label, bool)
+            for group, rows in zip(GROUPS, (slice(0, 1), slice(1, None))):
+                y = label[:, rows].reshape(-1)
+                if y.all() or not y.any():
+                    # one outcome only (weak models on little data): the smoothed rate
+                    rate = (y.sum() + 0.5) / (len(y) + 1.0)
+                    coef, intercept = np.zeros(z.shape[-1]), float(np.log(rate / (1 - rate)))
+                else:
+                    model = LogisticRegression(C=1.0, max_iter=5000, random_state=seed)
+                    model.fit(z[:, rows].reshape(-1, z.shape[-1]), y)
+                    coef, intercept = model.coef_[0], float(model.intercept_[0])
+                weights.setdefault(distance, {})[group] = coef
+                bias.setdefault(distance, {})[group] = intercept
+        return cls(mean, scale, weights, bias)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "format": FORMAT,
+            "features": list(FEATURES),
+            "context": CONTEXT,
+            "groups": list(GROUPS),
+            "mean": self.mean.tolist(),
+            "scale": self.scale.tolist(),
+            "weights": {
+                d: {g: w.tolist() for g, w in by.items()} for d, by in self.weights.items()
+            },
+            "bias": self.bias,
+            "fitted_for": self.fitted_for,
+            "metrics": self.metrics,
+        }
+
+    @classmethod
+    def from_dict(cls, values: Any, source: str = "calibration") -> Calibration:
+        """From ``to_dict``'s layout; anything else is a one-line ``InputError``."""
+        if not isinstance(values, dict) or values.get("format") != FORMAT:
+            raise InputError(f"{source}: not a text2pos calibration ({FORMAT})")
+        if (
+            values.get("features") != list(FEATURES)
+            or values.get("context") != CONTEXT
+            or values.get("groups") != list(GROUPS)
+        ):
+            raise InputError(f"{source}: fitted on other features; fit it again")
+        try:
+            n = 2 * len(FEATURES)
+            mean, scale = np.asarray(values["mean"], float), np.asarray(values["scale"], float)
+            weights = {
+                d: {g: np.asarray(by[g], float) for g in GROUPS}
+                for d, by in values["weights"].items()
+            }
+            bias = {d: {g: float(by[g]) for g in GROUPS} for d, by in values["bias"].items()}
+            arrays = [mean, scale] + [w for by in weights.values() for w in by.values()]
+            if not weights or weights.keys() != bias.keys():
+                raise ValueError("weights and bias need the same distances")
+            if any(a.shape != (n,) or not np.isfinite(a).all() for a in arrays):
+                raise ValueError(f"expected {n} finite numbers per array")
+            if not (scale > 0).all():
+                raise ValueError("scales must be positive")
+            if not all(np.isfinite(b) for by in bias.values() for b in by.values()):
+                raise ValueError("biases must be finite")
+            [float(d) for d in weights]
+        except (KeyError, TypeError, ValueError, AttributeError) as e:
+            raise InputError(f"{source}: malformed calibration ({e})") from None
+        return cls(mean, scale, weights, bias, values.get("fitted_for"), values.get("metrics"))
