@@ -15,7 +15,7 @@ import numpy as np
 from text2pos import config
 from text2pos.config import EvaluateConfig
 from text2pos.dataset import prepare
-from text2pos.evaluation import evaluate, plots
+from text2pos.evaluation import calibrate, evaluate, plots
 from text2pos.localize import Localizer
 from text2pos.synth import generate
 from text2pos.training import coarse, fine, pretrain
@@ -38,6 +38,7 @@ def main(out: Path, workers: int = 2, device: str = "cpu") -> Path:
     pointnet = pretrain.main(config.replace(DEMO_PRETRAIN, device=device), data, run)
     coarse_path = coarse.main(config.replace(DEMO_COARSE, device=device), data, pointnet, run)
     fine_path = fine.main(config.replace(DEMO_FINE, device=device), data, pointnet, run)
+    calibrate.main(config.CalibrateConfig(device=device), data, coarse_path, fine_path, run)
     summaries = evaluate.main(
         config.replace(EvaluateConfig(), device=device),
         data,

@@ -1,8 +1,9 @@
 """``text2pos serve``: FastAPI app over a loaded ``Localizer``.
 
 - ``POST /localize`` ``{"text": "...", "k": 10, "heading": null}``: the top-k answers
-  (world xy, cell id and box, score, the probability of lying within 5 m and 10 m) and the description as read (its hints with their
-  spans, class, colour, relation, distance and warnings; the words skipped);
+  (world xy, cell id and box, score, the probability of lying within 5 m and 10 m) and
+  the description as read (its hints with their spans, class, colour, relation, distance
+  and warnings; the words skipped);
 - ``GET /maps``: the districts and their extents; ``GET /maps/{scene}/points``: a
   subsample of a district's points with their classes, for the page's map;
 - ``GET /examples``: a few descriptions of the map to try; ``GET /health``;
