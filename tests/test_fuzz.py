@@ -17,8 +17,10 @@ from text2pos.cli import main as cli
 from text2pos.dataset import schema
 from text2pos.errors import InputError
 from text2pos.interop import kitti360pose
+from text2pos.io import read_json
 from text2pos.kitti360.ply import read_ply, write_ply
 from text2pos.kitti360.reader import read_poses
+from text2pos.models.calibration import FEATURES, Calibration
 from text2pos.models.checkpoint import load_model, save_checkpoint
 from text2pos.models.coarse import CoarseModel
 
@@ -200,6 +202,35 @@ def test_fuzz_checkpoints(tmp_path):
         path = tmp_path / f"bad_{i}.pt"
         path.write_bytes(data)
         expect_clean(load_model, path, "coarse")
+
+
+def test_fuzz_calibrations(tmp_path):
+    """Damaged calibration files (bytes, and JSON values of the wrong kind) give a one-line
+    error or, where still well-formed, finite probabilities."""
+    rng = np.random.default_rng(5)
+    features = rng.normal(size=(300, 3, len(FEATURES)))
+    good = Calibration.fit(features, {"5": features[..., 0] > 0, "10": features[..., 1] > 0})
+    text = json.dumps(good.to_dict()).encode()
+    damaged = corruptions(text, rng, 60)
+    values = good.to_dict()
+    for change in (
+        {"mean": "zero"},
+        {"weights": {"5": {"best": [1, 2]}}},
+        {"weights": {"5": None}},
+        {"bias": []},
+        {"weights": {"five": values["weights"]["5"]}, "bias": {"five": values["bias"]["5"]}},
+        {"context": 3},
+        {"groups": ["all"]},
+    ):
+        damaged.append(json.dumps({**values, **change}).encode())
+    damaged += [b"[]", b"null", b"\xff\xfe"]
+    for i, data in enumerate(damaged):
+        path = tmp_path / f"bad_{i}.json"
+        path.write_bytes(data)
+        calibration = expect_clean(lambda p: Calibration.from_dict(read_json(p), str(p)), path)
+        if calibration is not None:
+            for p in calibration.probabilities(features).values():
+                assert np.isfinite(p).all() and ((0 <= p) & (p <= 1)).all()
 
 
 def test_fuzz_kitti360pose_pickles(tiny_data, tmp_path):

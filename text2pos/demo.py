@@ -1,7 +1,8 @@
 """``text2pos demo``: the whole chain on the embedded default, in minutes on 2 CPU cores.
 
 small synthetic city -> dataset -> PointNet++ pretraining -> coarse and fine training
-(``best`` presets, fewer epochs) -> evaluation on the test split -> a picture of one query
+(``best`` presets, fewer epochs) -> the answers' calibration on the validation split ->
+evaluation on the test split -> a picture of one query
 with its top-3 cells -> how to call ``localize`` on the result.
 """
 
