@@ -315,11 +315,14 @@ COARSE_PRESETS: dict[str, CoarseConfig] = {
     # loss, the MiniLM text head, the transformer cell encoder and hard negatives; hints
     # with their colour or direction left out now and then (as people leave them out) beat
     # the template alone on template and free text both (README, "Descriptions in
-    # people's words").
+    # people's words"); a warm-up epoch and a cosine decay beat the constant rate on two
+    # seeds and learn from any seed (README, "Models and training").
     "best": CoarseConfig(
         model=CoarseModelConfig(loss="infonce", initial_temperature=0.2, temperature_floor=0.05),
         omit_color=0.2,
         omit_relation=0.1,
+        schedule="cosine",
+        warmup_epochs=1.0,
     ),
 }
 
