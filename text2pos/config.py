@@ -315,8 +315,9 @@ COARSE_PRESETS: dict[str, CoarseConfig] = {
     # loss, the MiniLM text head, the transformer cell encoder and hard negatives; hints
     # with their colour or direction left out now and then (as people leave them out) beat
     # the template alone on template and free text both (README, "Descriptions in
-    # people's words"); a warm-up epoch and a cosine decay beat the constant rate on two
-    # seeds and learn from any seed (README, "Models and training").
+    # people's words"); a warm-up epoch and a cosine decay beat the constant rate (seed 0)
+    # and take a seed that learned slowly at the constant rate as fast as seed 0 (README,
+    # "Models and training").
     "best": CoarseConfig(
         model=CoarseModelConfig(loss="infonce", initial_temperature=0.2, temperature_floor=0.05),
         omit_color=0.2,
