@@ -434,6 +434,14 @@ class Localizer:
         ]
 
 
+def checkpoint_digests(coarse: Path, fine: Path | None) -> dict[str, str]:
+    """What a calibration holds for: the digests of the checkpoints it was fitted with."""
+    out = {"coarse": file_digest(coarse)}
+    if fine is not None:
+        out["fine"] = file_digest(fine)
+    return out
+
+
 def load_calibration(
     path: Path | None, coarse: Path, fine: Path | None
 ) -> tuple[Calibration | None, str | None]:
@@ -448,10 +456,7 @@ def load_calibration(
         path = fine.parent / "calibration.json"
     path = Path(path)
     calibration = Calibration.from_dict(read_json(path), str(path))
-    expected = {"coarse": file_digest(coarse)}
-    if fine is not None:
-        expected["fine"] = file_digest(fine)
-    if calibration.fitted_for != expected:
+    if calibration.fitted_for != checkpoint_digests(coarse, fine):
         problem = (
             f"{path}: fitted for other checkpoints than {coarse}"
             + ("" if fine is None else f" and {fine}")

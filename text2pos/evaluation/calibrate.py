@@ -18,21 +18,12 @@ import numpy as np
 from text2pos.config import CalibrateConfig, EvaluateConfig
 from text2pos.errors import InputError
 from text2pos.evaluation.evaluate import described_hints, predict
-from text2pos.inputs.features import file_digest
 from text2pos.io import write_json
 from text2pos.language.phrasing import training
 from text2pos.language.reader import read_description
-from text2pos.localize import Localizer
+from text2pos.localize import Localizer, checkpoint_digests
 from text2pos.metrics import eps_key, reliability
 from text2pos.models.calibration import CONTEXT, Calibration
-
-
-def fitted_for(coarse: Path, fine: Path | None) -> dict[str, str]:
-    """What a calibration holds for: the digests of the checkpoints."""
-    out = {"coarse": file_digest(coarse)}
-    if fine is not None:
-        out["fine"] = file_digest(fine)
-    return out
 
 
 def training_phrasings(localizer: Localizer, conf: CalibrateConfig) -> list[list[str] | None]:
@@ -71,7 +62,7 @@ def main(conf: CalibrateConfig, data: Path, coarse: Path, fine: Path | None, out
     x, error = np.concatenate(features), np.concatenate(errors)
     within = {eps_key(d): error < d for d in conf.distances_m}
     calibration = Calibration.fit(x, within, conf.seed)
-    calibration.fitted_for = fitted_for(coarse, fine)
+    calibration.fitted_for = checkpoint_digests(coarse, fine)
     fitted = calibration.probabilities(x)
     calibration.metrics = {
         "answers": int(x.shape[0] * x.shape[1]),
