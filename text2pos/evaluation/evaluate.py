@@ -223,15 +223,11 @@ def fine_stage(db: CellDatabase, out: dict[str, np.ndarray], conf: EvaluateConfi
     return result
 
 
-def calibration_of(
-    calibration: Calibration, predictions: dict[str, dict[str, np.ndarray]]
-) -> tuple[dict, dict]:
+def calibration_of(calibration: Calibration, predictions: dict[str, dict[str, np.ndarray]]) -> dict:
     """How well the answers' probabilities (``Localizer``'s calibration) fit what happened,
     per variant (``{"fine": predict(...), "fine_free": ...}``) and distance: the
-    reliability (``metrics.reliability``) of the best answers and of all top-k answers;
-    and the best answers' probabilities and outcomes for the reliability diagram."""
+    reliability (``metrics.reliability``) of the best answers and of all top-k answers."""
     table: dict = {}
-    best: dict = {}
     for name, p in predictions.items():
         probability = calibration.probabilities(p["answer_features"])
         for distance, prob in probability.items():
@@ -240,8 +236,7 @@ def calibration_of(
                 "best_answer": reliability(prob[:, 0], within[:, 0]),
                 "all_answers": reliability(prob, within),
             }
-            best.setdefault(name, {})[distance] = (prob[:, 0], within[:, 0])
-    return table, best
+    return table
 
 
 def main(
@@ -302,7 +297,11 @@ def main(
     if fine_ablation is not None:
         summaries["fine_stage"] = fine_ablation
     if localizer.calibration is not None:
-        summaries["calibration"], best = calibration_of(localizer.calibration, calibrated)
+        summaries["calibration"] = calibration_of(localizer.calibration, calibrated)
+        best = {
+            name: {d: r["best_answer"] for d, r in by_distance.items()}
+            for name, by_distance in summaries["calibration"].items()
+        }
         plots.reliability_diagram(best, out / "calibration.png")
     config_module.save(conf, out / "evaluate_config.json")
     report = markdown_report(summaries)

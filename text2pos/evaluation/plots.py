@@ -16,7 +16,6 @@ from matplotlib.patches import Patch  # noqa: E402
 from text2pos.dataset.schema import Scene  # noqa: E402
 from text2pos.io import atomic_path  # noqa: E402
 from text2pos.labels import CLASS_COLORS  # noqa: E402
-from text2pos.metrics import reliability  # noqa: E402
 
 
 def _save(fig, path: Path) -> Path:
@@ -55,12 +54,11 @@ def ablation_curves(results: dict[str, dict[str, dict]], path: Path) -> Path:
     return _save(fig, Path(path))
 
 
-def reliability_diagram(
-    best: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]], path: Path, bins: int = 10
-) -> Path:
+def reliability_diagram(best: dict[str, dict[str, dict]], path: Path) -> Path:
     """One panel per distance: the observed share of best answers within it against their
-    predicted probability (``{variant: {distance: (probability, within)}}``), in
-    ``bins`` bins, the diagonal for perfect calibration, and the count per bin below."""
+    predicted probability, from their reliability per variant and distance
+    (``{variant: {distance: metrics.reliability(...)}}``), the diagonal for perfect
+    calibration, and the count per bin below."""
     distances = list(next(iter(best.values())))
     fig, axes = plt.subplots(
         2,
@@ -70,12 +68,13 @@ def reliability_diagram(
         gridspec_kw={"height_ratios": [3, 1]},
         sharex=True,
     )
-    centres = (np.arange(bins) + 0.5) / bins
     for j, distance in enumerate(distances):
         ax, counts = axes[0][j], axes[1][j]
         ax.plot([0, 1], [0, 1], ":", color="gray", label="perfect")
         for i, (name, by_distance) in enumerate(best.items()):
-            r = reliability(*by_distance[distance], bins=bins)
+            r = by_distance[distance]
+            bins = len(r["count"])
+            centres = (np.arange(bins) + 0.5) / bins
             filled = np.array(r["count"]) > 0
             ax.plot(
                 np.array(r["mean_probability"])[filled],
