@@ -1,5 +1,6 @@
-"""How sure an answer is: features against a naive version, the logistic calibration on
-hand-made scores, the calibrate stage and its use by the Localizer, evaluate and the CLI."""
+"""Which answer comes first and how sure each is: features against a naive version, the
+ranking and the logistic calibration on hand-made scores, the calibrate stage and its use by
+the Localizer, evaluate and the CLI."""
 
 from __future__ import annotations
 
@@ -15,7 +16,14 @@ from text2pos.errors import InputError
 from text2pos.evaluation import evaluate
 from text2pos.localize import Localizer
 from text2pos.metrics import reliability
-from text2pos.models.calibration import CONTEXT, FEATURES, Calibration, answer_features
+from text2pos.models.calibration import (
+    CONTEXT,
+    FEATURES,
+    RANKING_FEATURES,
+    Calibration,
+    answer_features,
+    reordered,
+)
 
 
 def naive_features(scores, xy, matched, confidence, num_hints):
@@ -81,7 +89,8 @@ def test_calibration_fits_hand_made_scores_and_round_trips():
         return features, {"5": rng.uniform(size=(n, 4)) < 1 / (1 + np.exp(-logit))}, logit
 
     features, within, _ = draw(20000)
-    calibration = Calibration.fit(features, within)
+    calibration = Calibration.fit(features, within, rank=False)  # the laws are of positions
+    assert calibration.ranking is None
     test, truth, logit = draw(20000)
     p = calibration.probabilities(test)["5"]
     assert p.shape == (20000, 4)
@@ -90,6 +99,63 @@ def test_calibration_fits_hand_made_scores_and_round_trips():
     assert np.corrcoef(p.ravel(), 1 / (1 + np.exp(-logit.ravel())))[0, 1] > 0.99
     again = Calibration.from_dict(json.loads(json.dumps(calibration.to_dict())))
     np.testing.assert_allclose(again.probabilities(test)["5"], p)
+
+
+def column(name: str) -> int:
+    return FEATURES.index(name)
+
+
+def test_ranking_puts_the_answers_the_matcher_finds_first():
+    """Answers whose truth depends on the matcher's confidence far more than on the cell
+    score: the ranking learns that, brings them first and lifts the best answers; the
+    probabilities are fitted in its order."""
+    rng = np.random.default_rng(3)
+
+    def draw(n):
+        features = rng.normal(size=(n, 6, len(FEATURES)))
+        features[..., column("score")] = np.sort(rng.normal(size=(n, 6)), axis=1)[:, ::-1]
+        logit = (
+            0.3 * features[..., column("score")] + 3.0 * features[..., column("match_confidence")]
+        )
+        return features, {"5": rng.uniform(size=(n, 6)) < 1 / (1 + np.exp(-logit - 1))}
+
+    features, within = draw(5000)
+    calibration = Calibration.fit(features, within)
+    weights = dict(zip(RANKING_FEATURES, calibration.ranking))
+    assert weights["match_confidence"] > 5 * abs(weights["score"]) > 0
+    test, truth = draw(5000)
+    order = calibration.order(test)
+    assert sorted(order[0]) == list(range(6))
+    ranked, ranked_truth = reordered(order, test, truth["5"])
+    confidence = ranked[..., column("match_confidence")]
+    assert (np.diff(confidence, axis=1) < 0).mean() > 0.9  # mostly by the confidence
+    assert ranked_truth[:, 0].mean() > truth["5"][:, 0].mean() + 0.2
+    p = calibration.probabilities(ranked)["5"]
+    assert reliability(p[:, 0], ranked_truth[:, 0])["ece"] < 0.03
+    again = Calibration.from_dict(json.loads(json.dumps(calibration.to_dict())))
+    np.testing.assert_array_equal(again.order(test), order)
+
+
+def test_no_ranking_without_the_matchers_features():
+    rng = np.random.default_rng(4)
+    features = rng.normal(size=(300, 4, len(FEATURES)))
+    features[..., column("matched_share")] = 0.0  # no fine model: zeros
+    features[..., column("match_confidence")] = 0.0
+    calibration = Calibration.fit(features, {"5": features[..., 0] > 0})
+    assert calibration.ranking is None
+    np.testing.assert_array_equal(calibration.order(features), np.tile(np.arange(4), (300, 1)))
+
+
+def test_a_calibration_of_format_1_keeps_the_coarse_order():
+    rng = np.random.default_rng(5)
+    features = rng.normal(size=(300, 4, len(FEATURES)))
+    values = Calibration.fit(features, {"5": features[..., 0] > 0}).to_dict()
+    assert values["ranking"] is not None
+    values["format"] = "text2pos-calibration/1"
+    del values["ranking"]
+    old = Calibration.from_dict(values)
+    assert old.ranking is None
+    np.testing.assert_array_equal(old.order(features)[7], np.arange(4))
 
 
 @pytest.mark.parametrize(
@@ -102,6 +168,9 @@ def test_calibration_fits_hand_made_scores_and_round_trips():
         (lambda d: d.update(scale=[0.0] * 2 * len(FEATURES)), "malformed"),
         (lambda d: d["bias"]["5"].pop("others"), "malformed"),
         (lambda d: d.pop("bias"), "malformed"),
+        (lambda d: d["ranking"].update(features=["score"]), "malformed.*other features"),
+        (lambda d: d["ranking"].update(weights=[1.0]), "malformed.*ranking weights"),
+        (lambda d: d.update(ranking=[1.0, 2.0, 3.0]), "malformed"),
     ],
 )
 def test_malformed_calibration_is_refused(change, message):
@@ -117,7 +186,7 @@ def test_calibration_of_one_outcome_is_its_smoothed_rate():
     features = np.random.default_rng(2).normal(size=(99, 3, len(FEATURES)))
     within = np.zeros((99, 3), bool)
     within[:, 1:] = features[:, 1:, 0] > 0  # the best answers never within, the others both
-    p = Calibration.fit(features, {"5": within}).probabilities(features)["5"]
+    p = Calibration.fit(features, {"5": within}, rank=False).probabilities(features)["5"]
     np.testing.assert_allclose(p[:, 0], 0.5 / 100)
     assert p[:, 1:].std() > 0.1
     with pytest.raises(InputError, match="no answers"):
@@ -138,10 +207,21 @@ def test_calibrate_writes_plain_json_the_localizer_uses(tiny_data, tiny_calibrat
         assert set(answer.p_within) == {"5", "10"}
         assert 0 <= answer.p_within["5"] <= answer.p_within["10"] + 0.05 <= 1.05
     assert result.to_dict()["answers"][0]["p_within"] == result[0].p_within
-    # the same answers as without a calibration, which only adds the probabilities
-    plain = Localizer.load(tiny_data, coarse, None, split="test")
-    assert plain.calibration is None
-    assert plain.localize("The pose is west of a gray pole.", k=1)[0].p_within is None
+    # the coarse model's first CONTEXT answers, in the ranking's order
+    text = "The pose is west of a gray pole. The pose is north of a green vegetation."
+    context = min(CONTEXT, localizer.num_cells)
+    ranked = localizer.localize(text, k=context)
+    localizer.calibration = None
+    plain = localizer.localize(text, k=context)
+    assert plain[0].p_within is None
+    cells = np.array([[a.cell_index for a in plain][:context]])
+    scores = np.array([[a.score for a in plain][:context]])
+    xy, features = localizer.refine_with_features([plain.reading.canonical()], cells, scores)
+    order = Calibration.from_dict(values).order(features)[0]
+    assert [a.cell_index for a in ranked][:context] == list(cells[0, order])
+    assert [a.rank for a in ranked] == list(range(1, len(ranked) + 1))
+    assert ranked[0].xy == pytest.approx(tuple(xy[0, order[0]]))
+    assert Localizer.load(tiny_data, coarse, None, split="test").calibration is None
 
 
 def test_calibration_of_other_checkpoints(tiny_data, tiny_calibrated, tmp_path):
@@ -189,6 +269,11 @@ def test_evaluate_reports_calibration(tiny_data, tiny_calibrated, tmp_path):
     )
     table = summaries["calibration"]
     assert set(table) == {"fine", "fine_free"}
+    # the ranked answers and, beside them, the same positions in the coarse order
+    recall = summaries["recall"]
+    assert {"fine_coarse_order", "fine_free_coarse_order"} <= set(recall)
+    top = {k: max(by_eps.values()) for k, by_eps in recall["fine"].items()}
+    assert top["10"] == max(recall["fine_coarse_order"]["10"].values())  # the same top-10
     for variant in table.values():
         for distance in ("5", "10"):
             best = variant[distance]["best_answer"]

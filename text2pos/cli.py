@@ -351,7 +351,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "calibrate",
-        help="fit how sure an answer is (P within 5/10 m) on the validation split",
+        help="fit the order of the answers and how sure each is (P within 5/10 m) on the "
+        "validation split",
         formatter_class=fmt,
     )
     _pipeline_arguments(p, "RUN/fine.pt (without it: the retrieved cells' centres)")

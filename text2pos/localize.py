@@ -38,7 +38,7 @@ from text2pos.inputs.features import file_digest
 from text2pos.inputs.text import TextInputs, read_sentence_cache
 from text2pos.io import read_json, save_npz
 from text2pos.language.reader import Reading, read_description
-from text2pos.models.calibration import CONTEXT, Calibration, answer_features
+from text2pos.models.calibration import CONTEXT, Calibration, answer_features, reordered
 from text2pos.models.checkpoint import load_model
 from text2pos.models.coarse import CoarseModel
 from text2pos.models.fine import FineModel
@@ -53,7 +53,9 @@ FITS_NOWHERE = 0.1
 @dataclass(frozen=True)
 class Answer:
     """One ranked answer: world position (metres), the cell it lies in, the cell's score
-    (cosine similarity of description and cell, in [-1, 1]) and how sure it is."""
+    (cosine similarity of description and cell, in [-1, 1]) and how sure it is. With a
+    calibration the answers are ranked by its ranking (the score and the fine matcher's
+    matches), so a lower score can come first."""
 
     rank: int
     x: float
@@ -320,6 +322,17 @@ class Localizer:
         num_hints = np.array([len(h) for h in hints])
         return xy, answer_features(scores, xy, matched, confidence, num_hints)
 
+    def ranked(
+        self, cells: np.ndarray, scores: np.ndarray, xy: np.ndarray, features: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The answers (cells and scores (Q, k), positions (Q, k, 2), features (Q, k, F)) in
+        the calibration's order (``Calibration.order``); the coarse order without one."""
+        if self.calibration is None:
+            return cells, scores, xy, features
+        order = self.calibration.order(features)
+        cells, scores, xy, features = reordered(order, cells, scores, xy, features)
+        return cells, scores, xy, features
+
     @torch.no_grad()
     def fine_outputs(
         self, hints: list[list[str]], cells: np.ndarray, batch: int = 512
@@ -390,10 +403,11 @@ class Localizer:
         warnings = self._unseen_words(hints)
         if self.calibration_problem:
             warnings.append(f"no confidence: {self.calibration_problem}")
-        # the confidence of an answer looks at the first CONTEXT answers
+        # the ranking and the confidence of an answer look at the first CONTEXT answers
         context = k if self.calibration is None else max(k, min(CONTEXT, self.num_cells))
         cells, scores = self.retrieve([hints], context)
         positions, features = self.refine_with_features([hints], cells, scores)
+        cells, scores, positions, features = self.ranked(cells, scores, positions, features)
         p_within = [None] * k
         if self.calibration is not None:
             probability = {d: p[0, :k] for d, p in self.calibration.probabilities(features).items()}

@@ -1,8 +1,10 @@
-"""``text2pos calibrate``: how sure an answer is, fitted on the validation split.
+"""``text2pos calibrate``: which answer comes first and how sure each is, fitted on the
+validation split.
 
 The pipeline answers every validation description (top ``CONTEXT`` cells and the fine
 positions in them); each answer's features (``models.calibration``) and whether it lay
-within 5 m and 10 m of the truth fit one logistic model per distance. The descriptions come
+within 5 m and 10 m of the truth fit the ranking of the answers and then, in its order,
+the logistic models of each distance. The descriptions come
 in the template and rewritten by the training phrasing generator with a random 2..all of
 their hints; the held-out generator stays for the evaluation. Writes
 ``OUT/calibration.json`` (beside ``fine.pt`` by default, where ``Localizer.load`` finds it),
@@ -23,7 +25,7 @@ from text2pos.language.phrasing import training
 from text2pos.language.reader import read_description
 from text2pos.localize import Localizer, checkpoint_digests
 from text2pos.metrics import eps_key, reliability
-from text2pos.models.calibration import CONTEXT, Calibration
+from text2pos.models.calibration import CONTEXT, Calibration, reordered
 
 
 def training_phrasings(localizer: Localizer, conf: CalibrateConfig) -> list[list[str] | None]:
@@ -47,6 +49,7 @@ def main(conf: CalibrateConfig, data: Path, coarse: Path, fine: Path | None, out
     coarse, out = Path(coarse), Path(out)
     fine = None if fine is None else Path(fine)
     localizer = Localizer.load(data, coarse, fine, split="val", device=conf.device)
+    localizer.calibration = None  # the answers in the coarse order, whatever lies beside fine.pt
     if localizer.num_cells < 2:
         raise InputError(f"{data}: calibration needs at least 2 validation cells")
     evaluate = EvaluateConfig(
@@ -63,6 +66,9 @@ def main(conf: CalibrateConfig, data: Path, coarse: Path, fine: Path | None, out
     within = {eps_key(d): error < d for d in conf.distances_m}
     calibration = Calibration.fit(x, within, conf.seed)
     calibration.fitted_for = checkpoint_digests(coarse, fine)
+    coarse_order = within
+    x, *labels = reordered(calibration.order(x), x, *within.values())
+    within = dict(zip(within, labels))
     fitted = calibration.probabilities(x)
     calibration.metrics = {
         "answers": int(x.shape[0] * x.shape[1]),
@@ -74,6 +80,14 @@ def main(conf: CalibrateConfig, data: Path, coarse: Path, fine: Path | None, out
                 "all_answers": reliability(fitted[d], within[d])["ece"],
             }
             for d in within
+        },
+        # the share of best answers within each distance, before and after the ranking
+        "best_answer_within": {
+            d: {
+                "coarse_order": float(coarse_order[d][:, 0].mean()),
+                "ranked": float(w[:, 0].mean()),
+            }
+            for d, w in within.items()
         },
         "config": {
             "distances_m": list(conf.distances_m),
@@ -87,8 +101,12 @@ def main(conf: CalibrateConfig, data: Path, coarse: Path, fine: Path | None, out
     shown = ", ".join(
         f"{d} m {e['best_answer']:.3f}" for d, e in calibration.metrics["validation_ece"].items()
     )
+    ranked = ", ".join(
+        f"{d} m {b['coarse_order']:.3f} -> {b['ranked']:.3f}"
+        for d, b in calibration.metrics["best_answer_within"].items()
+    )
     print(
-        f"calibration: {calibration.metrics['answers']} validation answers; ECE of the best "
-        f"answers {shown} -> {path}"
+        f"calibration: {calibration.metrics['answers']} validation answers; best answers "
+        f"within (coarse order -> ranked) {ranked}; their ECE {shown} -> {path}"
     )
     return path

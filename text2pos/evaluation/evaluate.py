@@ -8,7 +8,10 @@ figures (``EVAL/top3.png``, ``EVAL/recall_vs_threshold.png``, and with a calibra
 10 m fit what happened).
 
 Variants (recall at top-k within eps metres):
-- ``coarse``: the centre of each retrieved cell; ``fine``: the full pipeline.
+- ``coarse``: the centre of each retrieved cell, in the coarse order; ``fine``: the full
+  pipeline, in the Localizer's order (with a calibration that ranks: the cells re-ranked by
+  their score and the fine matcher's matches), and then ``fine_coarse_order``: the same
+  positions in the coarse order.
 - with ``phrasing="free"`` also ``coarse_free`` and ``fine_free``: every description
   rewritten in a person's words by the held-out generator (``language.phrasing``, seeded)
   and read back by the reader, and ``fine_free_as_written``: the hints as the generator
@@ -64,7 +67,10 @@ def predict(
 ) -> dict[str, np.ndarray]:
     """Top-k cells, scores and estimates of every description of the database's split,
     from its stored hints or from ``hints`` (one list per description, None for one the
-    reader refused: a miss at every k)."""
+    reader refused: a miss at every k). The answers come in the Localizer's order (its
+    calibration's ranking, if it has one), the coarse estimates (``coarse_xy``,
+    ``coarse_error_m``: the cell centres) in the coarse order, and
+    ``fine_coarse_order_error_m`` gives the fine errors in the coarse order."""
     db = localizer.database
     k = min(max(conf.top_k), db.num_cells)
     if hints is None:
@@ -91,8 +97,13 @@ def predict(
         fine_xy[part], features[part] = localizer.refine_with_features(batch, cells, s)
     truth_xy = db.desc_pose_w
     answered = np.array([bool(h) for h in hints])[:, None]
-    same = (db.cell_scene[top] == db.cell_scene[db.desc_cell][:, None]) & answered
+    truth_scene = db.cell_scene[db.desc_cell][:, None]
     coarse_xy = db.cell_center_w[top]
+    coarse_same = (db.cell_scene[top] == truth_scene) & answered
+    coarse_error = errors_m(coarse_xy, truth_xy, coarse_same)
+    coarse_order_error = errors_m(fine_xy, truth_xy, coarse_same)
+    top, scores, fine_xy, features = localizer.ranked(top, scores, fine_xy, features)
+    same = (db.cell_scene[top] == truth_scene) & answered
     return {
         "truth_xy": truth_xy,
         "truth_cell": db.desc_cell,
@@ -101,8 +112,9 @@ def predict(
         "same_scene": same,
         "coarse_xy": coarse_xy,
         "fine_xy": fine_xy,
-        "coarse_error_m": errors_m(coarse_xy, truth_xy, same),
+        "coarse_error_m": coarse_error,
         "fine_error_m": errors_m(fine_xy, truth_xy, same),
+        "fine_coarse_order_error_m": coarse_order_error,
         "answer_features": features,
     }
 
@@ -257,8 +269,12 @@ def main(
     )
     predictions = predict(localizer, conf)
     extra_errors, fine_ablation = ({}, None)
+    ranked = localizer.calibration is not None and localizer.calibration.ranking is not None
+    if ranked:
+        extra_errors["fine_coarse_order"] = predictions["fine_coarse_order_error_m"]
     if conf.ablations:
-        extra_errors, fine_ablation = ablations(localizer, predictions, conf)
+        more, fine_ablation = ablations(localizer, predictions, conf)
+        extra_errors.update(more)
     out.mkdir(parents=True, exist_ok=True)
     arrays = {**predictions, **{f"{k}_error_m": v for k, v in extra_errors.items()}}
     reader = None
@@ -274,6 +290,8 @@ def main(
             "fine_free": free["fine_error_m"],
             "fine_free_as_written": perfect["fine_error_m"],
         }
+        if ranked:
+            free_errors["fine_free_coarse_order"] = free["fine_coarse_order_error_m"]
         extra_errors = {**free_errors, **extra_errors}
         calibrated["fine_free"] = free
         arrays.update({f"{name}_error_m": e for name, e in free_errors.items()})

@@ -1,7 +1,12 @@
-"""How sure is an answer: the probability that it lies within 5 m (10 m) of the truth.
+"""Which answer comes first, and how sure each is: the probability that it lies within 5 m
+(10 m) of the truth.
 
-A logistic model per distance, fitted on the validation split (``evaluation.calibrate``)
-from what the pipeline knows at inference, never the truth:
+Fitted on the validation split (``evaluation.calibrate``) from what the pipeline knows at
+inference, never the truth. The ranking re-orders the top ``CONTEXT`` cells by a linear
+logistic model of P(within the nearest distance) on the cell score and the fine matcher's
+share of matched hints and their confidence: a cell whose objects the matcher finds all the
+hints in is more often the right one than a slightly better-scored cell where it finds few
+(measured: README, "Choosing `best`"). Then a logistic model per distance, on:
 - the answer's cell score, its gap to the best and to the next answer's score, the gap
   between the two best scores, the scores' spread, the answer's rank;
 - how many of the other answers among the first ``CONTEXT`` lie within 5 m and 10 m of it
@@ -20,7 +25,9 @@ import numpy as np
 
 from text2pos.errors import InputError
 
-FORMAT = "text2pos-calibration/1"
+FORMAT = "text2pos-calibration/2"
+# version 1 had no ranking: read as the coarse order
+READS = (FORMAT, "text2pos-calibration/1")
 CONTEXT = 10  # the features of an answer look at the first CONTEXT answers
 FEATURES = (
     "score",
@@ -35,6 +42,7 @@ FEATURES = (
     "match_confidence",
     "num_hints",
 )
+RANKING_FEATURES = ("score", "matched_share", "match_confidence")
 
 
 def answer_features(
@@ -78,6 +86,14 @@ def answer_features(
     return np.stack([np.asarray(columns[name], np.float64) for name in FEATURES], axis=-1)
 
 
+def reordered(order: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:
+    """Each array (Q, K, ...) with its answers in ``order`` (Q, K)."""
+    return [
+        np.take_along_axis(a, order.reshape(order.shape + (1,) * (a.ndim - 2)), axis=1)
+        for a in arrays
+    ]
+
+
 def _expanded(features: np.ndarray) -> np.ndarray:
     """The features and their squares: a logistic model on both fits the curved relation
     of score and support to the outcome (measured: README, "How sure is an answer")."""
@@ -91,8 +107,9 @@ GROUPS = ("best", "others")
 
 
 class Calibration:
-    """Logistic models of P(answer within d metres) for each distance d, one for the best
-    answers and one for the others, on the features and their squares."""
+    """The ranking of the answers (weights on ``RANKING_FEATURES``; None keeps the coarse
+    order) and logistic models of P(answer within d metres) for each distance d, one for the
+    best answers and one for the others in that order, on the features and their squares."""
 
     def __init__(
         self,
@@ -102,6 +119,7 @@ class Calibration:
         bias: dict[str, dict[str, float]],
         fitted_for: dict[str, str] | None = None,
         metrics: dict | None = None,
+        ranking: np.ndarray | None = None,
     ) -> None:
         self.mean, self.scale = np.asarray(mean, np.float64), np.asarray(scale, np.float64)
         self.weights = {
@@ -111,14 +129,23 @@ class Calibration:
         self.bias = {d: {g: float(b) for g, b in by_group.items()} for d, by_group in bias.items()}
         self.fitted_for = dict(fitted_for or {})  # the checkpoints' digests
         self.metrics = dict(metrics or {})
+        self.ranking = None if ranking is None else np.asarray(ranking, np.float64)
+
+    def order(self, features: np.ndarray) -> np.ndarray:
+        """The order (Q, K) of K answers, best first, from their features (Q, K, F) in the
+        coarse order (ties, and a calibration without ranking, keep that order)."""
+        if self.ranking is None:
+            return np.broadcast_to(np.arange(features.shape[1]), features.shape[:2]).copy()
+        columns = [FEATURES.index(name) for name in RANKING_FEATURES]
+        return np.argsort(-(features[..., columns] @ self.ranking), axis=1, kind="stable")
 
     @property
     def distances(self) -> list[str]:
         return list(self.weights)
 
     def probabilities(self, features: np.ndarray) -> dict[str, np.ndarray]:
-        """``{distance: P(within it)}`` (Q, K) from the features (Q, K, F) of K ranked
-        answers (the first is the best)."""
+        """``{distance: P(within it)}`` (Q, K) from the features (Q, K, F) of K answers in
+        the calibration's ``order`` (the first is the best)."""
         z = (_expanded(features) - self.mean) / self.scale
         out = {}
         for d, by_group in self.weights.items():
@@ -133,14 +160,28 @@ class Calibration:
         return out
 
     @classmethod
-    def fit(cls, features: np.ndarray, within: dict[str, np.ndarray], seed: int = 0) -> Calibration:
-        """Fit on the features (S, K, F) of S descriptions' K ranked answers (K >= 2) and,
-        per distance, whether each answer lay within it (S, K)."""
+    def fit(
+        cls,
+        features: np.ndarray,
+        within: dict[str, np.ndarray],
+        seed: int = 0,
+        rank: bool = True,
+    ) -> Calibration:
+        """Fit on the features (S, K, F) of S descriptions' K answers in the coarse order
+        (K >= 2) and, per distance, whether each answer lay within it (S, K): with ``rank``
+        the ranking first (on the nearest distance; none when the matcher's features are
+        constant, as without a fine model), then the probabilities in its order."""
         from sklearn.linear_model import LogisticRegression
 
         if not len(features):
             raise InputError("calibration: no answers to fit on")
-        x = _expanded(np.asarray(features, np.float64))
+        features = np.asarray(features, np.float64)
+        ranking = _fit_ranking(features, within[min(within, key=float)], seed) if rank else None
+        calibration = cls(np.zeros(0), np.ones(0), {}, {}, ranking=ranking)
+        order = calibration.order(features)
+        features, *labels = reordered(order, features, *within.values())
+        within = dict(zip(within, labels))
+        x = _expanded(features)
         flat = x.reshape(-1, x.shape[-1])
         mean = flat.mean(0)
         scale = np.where(flat.std(0) > 1e-9, flat.std(0), 1.0)
@@ -161,7 +202,7 @@ class Calibration:
                     coef, intercept = model.coef_[0], float(model.intercept_[0])
                 weights.setdefault(distance, {})[group] = coef
                 bias.setdefault(distance, {})[group] = intercept
-        return cls(mean, scale, weights, bias)
+        return cls(mean, scale, weights, bias, ranking=ranking)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -175,6 +216,9 @@ class Calibration:
                 d: {g: w.tolist() for g, w in by.items()} for d, by in self.weights.items()
             },
             "bias": self.bias,
+            "ranking": None
+            if self.ranking is None
+            else {"features": list(RANKING_FEATURES), "weights": self.ranking.tolist()},
             "fitted_for": self.fitted_for,
             "metrics": self.metrics,
         }
@@ -182,7 +226,7 @@ class Calibration:
     @classmethod
     def from_dict(cls, values: Any, source: str = "calibration") -> Calibration:
         """From ``to_dict``'s layout; anything else is a one-line ``InputError``."""
-        if not isinstance(values, dict) or values.get("format") != FORMAT:
+        if not isinstance(values, dict) or values.get("format") not in READS:
             raise InputError(f"{source}: not a text2pos calibration ({FORMAT})")
         if (
             values.get("features") != list(FEATURES)
@@ -208,6 +252,33 @@ class Calibration:
             if not all(np.isfinite(b) for by in bias.values() for b in by.values()):
                 raise ValueError("biases must be finite")
             [float(d) for d in weights]
+            ranking = values.get("ranking")
+            if ranking is not None:
+                if ranking.get("features") != list(RANKING_FEATURES):
+                    raise ValueError("the ranking is on other features")
+                ranking = np.asarray(ranking["weights"], float)
+                if ranking.shape != (len(RANKING_FEATURES),) or not np.isfinite(ranking).all():
+                    raise ValueError(f"expected {len(RANKING_FEATURES)} finite ranking weights")
         except (KeyError, TypeError, ValueError, AttributeError) as e:
             raise InputError(f"{source}: malformed calibration ({e})") from None
-        return cls(mean, scale, weights, bias, values.get("fitted_for"), values.get("metrics"))
+        return cls(
+            mean, scale, weights, bias, values.get("fitted_for"), values.get("metrics"), ranking
+        )
+
+
+def _fit_ranking(features: np.ndarray, within: np.ndarray, seed: int) -> np.ndarray | None:
+    """Weights on ``RANKING_FEATURES`` of a linear logistic model of ``within`` (S, K) over
+    all answers; None when the matcher's features do not vary (nothing to re-rank by)."""
+    from sklearn.linear_model import LogisticRegression
+
+    x = features[..., [FEATURES.index(name) for name in RANKING_FEATURES]].reshape(
+        -1, len(RANKING_FEATURES)
+    )
+    y = np.asarray(within, bool).reshape(-1)
+    scale = x.std(0)
+    if (scale[1:] < 1e-9).all() or y.all() or not y.any():
+        return None
+    scale = np.where(scale > 1e-9, scale, 1.0)
+    model = LogisticRegression(C=1.0, max_iter=5000, random_state=seed)
+    model.fit((x - x.mean(0)) / scale, y)
+    return model.coef_[0] / scale  # on the raw features: the order is all that counts
