@@ -68,14 +68,16 @@ def score_reading(item: dict, hints: list[Hint]) -> dict[str, int]:
 
 
 def errors(localizer: Localizer, items: list[dict], texts: list[list[str] | None]) -> np.ndarray:
-    """Distances (N, 10) of the top-10 fine estimates to the truth; inf for another scene
-    or a refused description."""
+    """Distances (N, 10) of the top-10 fine estimates to the truth, in the Localizer's order;
+    inf for another scene or a refused description."""
     out = np.full((len(items), max(TOP_K)), np.inf)
     for i, (item, hints) in enumerate(zip(items, texts)):
         if not hints:
             continue
-        cells, _ = localizer.retrieve([hints], max(TOP_K))
-        xy = localizer.refine([hints], cells)[0]
+        cells, scores = localizer.retrieve([hints], max(TOP_K))
+        xy, features = localizer.refine_with_features([hints], cells, scores)
+        cells, _, xy, _ = localizer.ranked(cells, scores, xy, features)  # as localize answers
+        xy = xy[0]
         scenes = np.asarray(localizer.database.scenes)[localizer.database.cell_scene[cells[0]]]
         distance = np.linalg.norm(xy - np.asarray(item["pose_xy"]), axis=-1)
         out[i] = np.where(scenes == item["scene"], distance, np.inf)

@@ -199,8 +199,8 @@ def main() -> None:
     top, _ = localizer.retrieve(hints, 10)
     coarse_qps = len(hints) / (time.perf_counter() - t)
     t = time.perf_counter()
-    top, _ = localizer.retrieve(hints, 10)
-    localizer.refine(hints, top)
+    top, scores = localizer.retrieve(hints, 10)
+    localizer.ranked(top, scores, *localizer.refine_with_features(hints, top, scores))
     full_qps = len(hints) / (time.perf_counter() - t)
 
     results = {

@@ -298,17 +298,11 @@ class Localizer:
         scores, rows = self.index.search(self.embed_descriptions(hints), k)
         return self.index_cell[rows], scores
 
-    def refine(self, hints: list[list[str]], cells: np.ndarray) -> np.ndarray:
-        """World positions (Q, k, 2) of Q descriptions in each of their k cells (Q, k): the
-        fine model's, or the cell centres without a fine model."""
-        if self.fine is None:
-            return self.database.cell_center_w[cells]
-        return self.fine_outputs(hints, cells)["xy"]
-
     def refine_with_features(
         self, hints: list[list[str]], cells: np.ndarray, scores: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """``refine``'s positions (Q, k, 2) and the calibration's features of each answer
+        """World positions (Q, k, 2) of Q descriptions in each of their k cells (Q, k) (the
+        fine model's, or the cell centres without one) and the features of each answer
         (Q, k, F) (``models.calibration.answer_features``), from the cells' scores (Q, k)."""
         matched = confidence = None
         if self.fine is None:
