@@ -22,39 +22,66 @@ from text2pos.models.text import (
 from text2pos.training import coarse
 from text2pos.training.augment import flip_words
 
+CELL_ENCODERS = {
+    "edgeconv": lambda: EdgeConvCellEncoder(16, k=8),
+    "transformer": lambda: TransformerCellEncoder(16),
+    "transformer, relative positions": lambda: TransformerCellEncoder(16, relative_positions=True),
+}
 
-@pytest.mark.parametrize("encoder", [EdgeConvCellEncoder(16, k=3), TransformerCellEncoder(16)])
-def test_cell_encoders_ignore_order_and_padding(encoder):
+
+@pytest.mark.parametrize("make", CELL_ENCODERS.values(), ids=CELL_ENCODERS)
+def test_cell_encoders_ignore_order_and_padding(make):
     torch.manual_seed(0)
-    encoder.eval()
-    x = torch.randn(2, 7, 16)
+    encoder = make().eval()
+    x, center = torch.randn(2, 7, 16), torch.rand(2, 7, 3)
     mask = torch.tensor([[True] * 7, [True] * 4 + [False] * 3])
-    out = encoder(x, mask)
+    out = encoder(x, mask, center)
     assert out.shape == (2, 16)
-    perm = torch.tensor([3, 0, 6, 2, 5, 1, 4])
-    perm_mask = torch.tensor([[True] * 7, [True] * 4 + [False] * 3])
-    x_perm = x.clone()
-    x_perm[0] = x[0, perm]
-    x_perm[1, :4] = x[1, torch.tensor([2, 0, 3, 1])]
-    torch.testing.assert_close(encoder(x_perm, perm_mask), out, atol=1e-5, rtol=1e-5)
-    garbage = x.clone()
-    garbage[1, 4:] = 100.0  # padded rows must not matter
-    torch.testing.assert_close(encoder(garbage, mask), out, atol=1e-5, rtol=1e-5)
+    perm = [torch.tensor([3, 0, 6, 2, 5, 1, 4]), torch.tensor([2, 0, 3, 1])]
+    x_perm, center_perm = x.clone(), center.clone()
+    x_perm[0], center_perm[0] = x[0, perm[0]], center[0, perm[0]]
+    x_perm[1, :4], center_perm[1, :4] = x[1, perm[1]], center[1, perm[1]]
+    torch.testing.assert_close(encoder(x_perm, mask, center_perm), out, atol=1e-5, rtol=1e-5)
+    garbage, garbage_center = x.clone(), center.clone()
+    garbage[1, 4:], garbage_center[1, 4:] = 100.0, -7.0  # padded rows must not matter
+    torch.testing.assert_close(encoder(garbage, mask, garbage_center), out, atol=1e-5, rtol=1e-5)
+
+
+def test_relative_positions_see_how_instances_lie_to_each_other():
+    torch.manual_seed(0)
+    encoder = TransformerCellEncoder(16, relative_positions=True).eval()
+    x, center = torch.randn(1, 5, 16), torch.rand(1, 5, 3)
+    mask = torch.ones(1, 5, dtype=torch.bool)
+    out = encoder(x, mask, center)
+    # the same offsets anywhere in the frame: the same cell; other offsets: another one
+    torch.testing.assert_close(encoder(x, mask, center + 0.3), out, atol=1e-5, rtol=1e-5)
+    moved = center.clone()
+    moved[0, 0] += torch.tensor([0.5, -0.4, 0.0])
+    assert (encoder(x, mask, moved) - out).abs().max() > 1e-3
+    plain = TransformerCellEncoder(16).eval()
+    torch.testing.assert_close(plain(x, mask, moved), plain(x, mask, center))
 
 
 @pytest.mark.parametrize("instances", [6, 7])
-def test_edgeconv_cell_is_the_same_in_any_batch(instances):
-    # k=8 neighbours, fewer real instances: padding rows must never be neighbours.
+@pytest.mark.parametrize("make", CELL_ENCODERS.values(), ids=CELL_ENCODERS)
+def test_cell_is_the_same_in_any_batch(make, instances):
+    # k=8 EdgeConv neighbours, fewer real instances: padding rows must never be neighbours.
     torch.manual_seed(0)
-    encoder = EdgeConvCellEncoder(16, k=8).eval()
-    cell = torch.randn(1, instances, 16)
-    alone = encoder(cell, torch.ones(1, instances, dtype=torch.bool))
+    encoder = make().eval()
+    cell, center = torch.randn(1, instances, 16), torch.rand(1, instances, 3)
+    alone = encoder(cell, torch.ones(1, instances, dtype=torch.bool), center)
     for padding, fill in ((3, 0.0), (9, 5.0), (9, -50.0)):
         other = torch.randn(1, instances + padding, 16)  # a bigger cell beside it
         x = torch.cat([torch.cat([cell, torch.full((1, padding, 16), fill)], 1), other])
+        centers = torch.cat(
+            [
+                torch.cat([center, torch.full((1, padding, 3), fill)], 1),
+                torch.rand_like(other[..., :3]),
+            ]
+        )
         mask = torch.ones(2, instances + padding, dtype=torch.bool)
         mask[0, instances:] = False
-        torch.testing.assert_close(encoder(x, mask)[:1], alone, atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(encoder(x, mask, centers)[:1], alone, atol=1e-5, rtol=1e-5)
 
 
 def test_text_encoders():
@@ -78,6 +105,14 @@ def test_text_encoders():
         {"tokens": encode_tokens(["The pose is west of a gray pole."] * 6, vocab).reshape(1, 6, -1)}
     )
     assert out["description"].shape == (1, 16) and out["hints"].shape == (1, 6, 16)
+    attending = LSTMTextEncoder(len(vocab), 16, aggregation="transformer").eval()
+    assert not hasattr(attending, "hint_lstm")
+    hints = ["The pose is west of a gray pole.", "The pose is on-top of a black box."] * 3
+    tokens = encode_tokens(hints, vocab).reshape(1, 6, -1)
+    out = attending({"tokens": tokens})
+    assert out["description"].shape == (1, 16) and out["hints"].shape == (1, 6, 16)
+    shuffled = attending({"tokens": tokens[:, torch.tensor([1, 0, 3, 2, 5, 4])]})
+    torch.testing.assert_close(shuffled["description"], out["description"], atol=1e-5, rtol=1e-5)
     head = SentenceHintEncoder(384, 16).eval()
     x = torch.randn(2, 6, 384)
     out = head({"hint_embeddings": x})["description"]
@@ -161,9 +196,21 @@ def test_overfits_tiny_set(preset, tiny_data, tiny_pointnet, tmp_path):
     assert overfit(conf, 200, tiny_data, tiny_pointnet, tmp_path) >= 0.9
 
 
-@pytest.mark.parametrize("preset", ["paper", "best"])
-def test_presets_train_end_to_end(preset, tiny_data, tiny_pointnet, tmp_path):
-    conf = config.replace(config.COARSE_PRESETS[preset], epochs=2)
+@pytest.mark.parametrize(
+    "preset, model",
+    [
+        ("paper", {}),
+        ("best", {}),
+        (
+            "best",
+            {"cell_encoder": "transformer", "relative_positions": True},
+        ),
+        ("best", {"hint_aggregation": "transformer"}),
+    ],
+)
+def test_presets_train_end_to_end(preset, model, tiny_data, tiny_pointnet, tmp_path):
+    conf = config.COARSE_PRESETS[preset]
+    conf = config.replace(conf, epochs=2, model=model)
     path = coarse.main(conf, tiny_data, tiny_pointnet, tmp_path / "run")
     payload = torch.load(path, weights_only=True)
     assert payload["kind"] == "coarse" and payload["config"] == config.to_dict(conf)

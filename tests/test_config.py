@@ -116,3 +116,16 @@ def test_learning_rate_schedule_warms_up_and_decays_to_zero() -> None:
         CoarseConfig(schedule="step")
     with pytest.raises(ConfigError, match="warmup_epochs"):
         CoarseConfig(epochs=2, warmup_epochs=3)
+
+
+@pytest.mark.parametrize(
+    "model, message",
+    [
+        ({"relative_positions": True}, "only the transformer cell encoder"),
+        ({"hint_aggregation": "gru"}, "is not lstm or transformer"),
+        ({"text_encoder": "sentence", "hint_aggregation": "transformer"}, "only the lstm text"),
+    ],
+)
+def test_coarse_model_options_that_do_not_fit_are_refused(model, message):
+    with pytest.raises(ConfigError, match=message):
+        config.replace(config.COARSE_PRESETS["best"], model=model)

@@ -239,7 +239,12 @@ PRETRAIN_PRESETS: dict[str, PretrainConfig] = {
 class CoarseModelConfig:
     dim: int = 256
     cell_encoder: str = "edgeconv"  # edgeconv | transformer
+    # the transformer's attention biased by each pair of instances' offset (learned per head)
+    relative_positions: bool = False
     text_encoder: str = "lstm"  # lstm | sentence (frozen MiniLM per hint + trained head)
+    # how the word LSTM's hints make a description: a second LSTM over them (the paper), or
+    # a transformer where the hints attend to each other, then max pooling (later methods)
+    hint_aggregation: str = "lstm"  # lstm | transformer
     edgeconv_k: int = 8
     layers: int = 2
     size_embedding: bool = False  # instance log extent and point count
@@ -258,6 +263,14 @@ class CoarseModelConfig:
             raise ConfigError(f"cell_encoder: {self.cell_encoder!r} is not edgeconv or transformer")
         if self.text_encoder not in ("lstm", "sentence"):
             raise ConfigError(f"text_encoder: {self.text_encoder!r} is not lstm or sentence")
+        if self.relative_positions and self.cell_encoder != "transformer":
+            raise ConfigError("relative_positions: only the transformer cell encoder has them")
+        if self.hint_aggregation not in ("lstm", "transformer"):
+            raise ConfigError(
+                f"hint_aggregation: {self.hint_aggregation!r} is not lstm or transformer"
+            )
+        if self.hint_aggregation != "lstm" and self.text_encoder != "lstm":
+            raise ConfigError("hint_aggregation: only the lstm text encoder has it")
 
 
 def _check_schedule(conf) -> None:

@@ -2,8 +2,10 @@
 
 A description and a cell are embedded into one space; cells are ranked by cosine
 similarity. Cell encoders: the paper's EdgeConv over the instance embeddings followed by
-max pooling, or a transformer over the instances. Losses: the paper's bidirectional pairwise
-ranking loss (margin 0.35) or symmetric InfoNCE with a temperature.
+max pooling, or a transformer over the instances (optionally with relative positions).
+Text: the paper's word and hint LSTMs, the hints optionally through a transformer instead
+of the second LSTM, or a head over frozen sentence embeddings. Losses: the paper's
+bidirectional pairwise ranking loss (margin 0.35) or symmetric InfoNCE with a temperature.
 """
 
 from __future__ import annotations
@@ -33,8 +35,11 @@ class EdgeConvCellEncoder(nn.Module):
         self.edge = mlp([2 * dim, dim, dim])
         self.out = nn.Linear(dim, dim)
 
-    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """x (B, N, D) instance embeddings, mask (B, N) True for real instances -> (B, D)."""
+    def forward(
+        self, x: torch.Tensor, mask: torch.Tensor, center: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """x (B, N, D) instance embeddings, mask (B, N) True for real instances -> (B, D)
+        (``center``, the positions, is not read: they are in ``x`` already)."""
         idx = knn(x, self.k, mask)  # (B, N, k)
         neighbors = gather(x, idx)  # (B, N, k, D)
         real = torch.gather(mask, 1, idx.flatten(1)).view_as(idx)  # (B, N, k)
@@ -46,9 +51,14 @@ class EdgeConvCellEncoder(nn.Module):
 
 
 class TransformerCellEncoder(nn.Module):
-    """Self-attention over the cell's instances (padding masked), then max pooling."""
+    """Self-attention over the cell's instances (padding masked), then max pooling. With
+    ``relative_positions`` each head's attention logit of instance i for instance j gets a
+    learned bias of their offset ``center_j - center_i``: how objects lie to each other,
+    which the descriptions speak of, whatever the cell's frame."""
 
-    def __init__(self, dim: int, layers: int = 2, heads: int = 4) -> None:
+    def __init__(
+        self, dim: int, layers: int = 2, heads: int = 4, relative_positions: bool = False
+    ) -> None:
         super().__init__()
         layer = nn.TransformerEncoderLayer(
             dim, heads, 2 * dim, dropout=0.0, batch_first=True, norm_first=True
@@ -56,11 +66,26 @@ class TransformerCellEncoder(nn.Module):
         self.transformer = nn.TransformerEncoder(
             layer, layers, norm=nn.LayerNorm(dim), enable_nested_tensor=False
         )
+        self.heads = heads
+        self.relative = (
+            mlp([3, dim // 4, heads], last_activation=False) if relative_positions else None
+        )
         self.out = nn.Linear(dim, dim)
 
-    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """x (B, N, D) instance embeddings, mask (B, N) True for real instances -> (B, D)."""
-        h = self.transformer(x, src_key_padding_mask=~mask)
+    def forward(
+        self, x: torch.Tensor, mask: torch.Tensor, center: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """x (B, N, D) instance embeddings, mask (B, N) True for real instances, center
+        (B, N, 3) their positions in the cell frame (read with ``relative_positions``)
+        -> (B, D)."""
+        if self.relative is None:
+            h = self.transformer(x, src_key_padding_mask=~mask)
+        else:
+            b, n = mask.shape
+            offsets = center[:, None, :, :] - center[:, :, None, :]  # (B, N, N, 3): j - i
+            bias = self.relative(offsets).permute(0, 3, 1, 2)  # (B, heads, N, N)
+            bias = bias.masked_fill(~mask[:, None, None, :], float("-inf"))
+            h = self.transformer(x, mask=bias.reshape(b * self.heads, n, n))
         h = h.masked_fill(~mask[..., None], float("-inf")).max(dim=1).values
         return self.out(h)
 
@@ -75,9 +100,13 @@ class CoarseModel(nn.Module):
         if conf.cell_encoder == "edgeconv":
             self.cell = EdgeConvCellEncoder(conf.dim, conf.edgeconv_k)
         else:
-            self.cell = TransformerCellEncoder(conf.dim, conf.layers)
+            self.cell = TransformerCellEncoder(
+                conf.dim, conf.layers, relative_positions=conf.relative_positions
+            )
         if conf.text_encoder == "lstm":
-            self.text = LSTMTextEncoder(vocabulary_size, conf.dim)
+            self.text = LSTMTextEncoder(
+                vocabulary_size, conf.dim, conf.hint_aggregation, conf.layers
+            )
         else:
             self.text = SentenceHintEncoder(conf.sentence_dim, conf.dim, conf.layers)
         # The InfoNCE temperature is learned from ``initial_temperature`` and kept above
@@ -100,7 +129,8 @@ class CoarseModel(nn.Module):
 
     def encode_cells(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         """Cells: the inputs of ``InstanceEncoder`` and ``mask`` (B, N) -> (B, dim), unit norm."""
-        return F.normalize(self.cell(self.instances(batch), batch["mask"]), dim=-1)
+        cells = self.cell(self.instances(batch), batch["mask"], batch["center"])
+        return F.normalize(cells, dim=-1)
 
     def encode_text(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         """Descriptions: ``tokens`` (B, H, L), ``hint_states`` (B, H, 2 * dim) or

@@ -33,16 +33,34 @@ def encode_tokens(sentences: list[str], vocabulary: list[str], length: int = 16)
     return out
 
 
+def hint_transformer(dim: int, layers: int, heads: int = 4) -> nn.TransformerEncoder:
+    """Self-attention over the hints of a description; no positional encoding, as hint
+    order carries nothing."""
+    layer = nn.TransformerEncoderLayer(
+        dim, heads, 2 * dim, dropout=0.0, batch_first=True, norm_first=True
+    )
+    return nn.TransformerEncoder(layer, layers, norm=nn.LayerNorm(dim), enable_nested_tensor=False)
+
+
 class LSTMTextEncoder(nn.Module):
     """The paper's text branch: each hint's words through a bidirectional LSTM, then the
-    hints of a description through a second bidirectional LSTM."""
+    hints of a description through a second bidirectional LSTM, or (``aggregation=
+    "transformer"``) through self-attention over the hints and max pooling, as later
+    methods do (Text2Loc's hierarchical transformer)."""
 
-    def __init__(self, vocabulary_size: int, dim: int) -> None:
+    def __init__(
+        self, vocabulary_size: int, dim: int, aggregation: str = "lstm", layers: int = 2
+    ) -> None:
         super().__init__()
         self.embed = nn.Embedding(vocabulary_size, dim, padding_idx=0)
         self.word_lstm = nn.LSTM(dim, dim, batch_first=True, bidirectional=True)
-        self.hint_lstm = nn.LSTM(2 * dim, dim, batch_first=True, bidirectional=True)
-        self.out = nn.Linear(2 * dim, dim)
+        if aggregation == "lstm":
+            self.hint_lstm = nn.LSTM(2 * dim, dim, batch_first=True, bidirectional=True)
+        else:
+            self.hint_inp = nn.Linear(2 * dim, dim)
+            self.hint_transformer = hint_transformer(dim, layers)
+        self.aggregation = aggregation
+        self.out = nn.Linear(2 * dim, dim) if aggregation == "lstm" else nn.Linear(dim, dim)
 
     def encode_hints(self, tokens: torch.Tensor) -> torch.Tensor:
         """The word LSTM's final states (S, 2 * dim) of S hints, ``tokens`` (S, L)."""
@@ -68,6 +86,9 @@ class LSTMTextEncoder(nn.Module):
                 batch["tokens"].reshape(b * h, length), dim=0, return_inverse=True
             )
             hint = self.encode_hints(distinct)[inverse].reshape(b, h, -1)
+        if self.aggregation == "transformer":
+            hints = self.hint_transformer(self.hint_inp(hint))
+            return {"description": self.out(hints.max(dim=1).values), "hints": hints}
         _, (state, _) = self.hint_lstm(hint)
         description = self.out(torch.cat([state[0], state[1]], dim=-1))
         return {"description": description, "hints": self.out(hint)}
@@ -86,12 +107,7 @@ class SentenceHintEncoder(nn.Module):
         self.register_buffer("mean", torch.zeros(sentence_dim))
         self.register_buffer("std", torch.ones(sentence_dim))
         self.inp = nn.Sequential(nn.Linear(sentence_dim, dim), nn.ReLU(), nn.Linear(dim, dim))
-        layer = nn.TransformerEncoderLayer(
-            dim, heads, 2 * dim, dropout=0.0, batch_first=True, norm_first=True
-        )
-        self.transformer = nn.TransformerEncoder(
-            layer, layers, norm=nn.LayerNorm(dim), enable_nested_tensor=False
-        )
+        self.transformer = hint_transformer(dim, layers, heads)
         self.out = nn.Linear(dim, dim)
 
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
