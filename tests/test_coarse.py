@@ -215,6 +215,10 @@ def test_presets_train_end_to_end(preset, model, tiny_data, tiny_pointnet, tmp_p
     payload = torch.load(path, weights_only=True)
     assert payload["kind"] == "coarse" and payload["config"] == config.to_dict(conf)
     assert set(payload["metrics"]["val"]["recall"]) == {"1", "5", "10"}
+    history = payload["metrics"]["history"]
+    assert [h["epoch"] for h in history] == [1, 2]
+    assert all(h["train_seconds"] > 0 and h["val_seconds"] > 0 for h in history)
+    assert sum(h["train_seconds"] for h in history) <= payload["metrics"]["train_seconds"]
     assert (tmp_path / "run" / "coarse_config.json").is_file()
     model = CoarseModel(
         conf.model, len(payload["extra"]["vocabulary"]), payload["extra"]["feature_dim"]

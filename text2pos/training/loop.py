@@ -105,6 +105,7 @@ def fit(
     best, best_state, best_metrics, history = -np.inf, None, None, []
     start = time.perf_counter()
     for epoch in range(conf.epochs):
+        epoch_start = time.perf_counter()
         model.train()
         bar = tqdm(
             distributed.shard(epoch_batches(epoch), rank, world),
@@ -116,10 +117,22 @@ def fit(
         for batch in bar:
             losses.append(step(batch).item())
             bar.set_postfix(loss=f"{np.mean(losses[-50:]):.4f}")
+        train_seconds = time.perf_counter() - epoch_start
         metrics = validate()
-        history.append({"epoch": epoch + 1, "loss": float(np.mean(losses)), "val": metrics})
+        history.append(
+            {
+                "epoch": epoch + 1,
+                "loss": float(np.mean(losses)),
+                "val": metrics,
+                "train_seconds": train_seconds,
+                "val_seconds": time.perf_counter() - epoch_start - train_seconds,
+            }
+        )
         if rank == 0:
-            tqdm.write(f"epoch {epoch + 1}: loss {np.mean(losses):.4f}, val {describe(metrics)}")
+            tqdm.write(
+                f"epoch {epoch + 1}: loss {np.mean(losses):.4f}, val {describe(metrics)} "
+                f"({train_seconds:.0f} s + {history[-1]['val_seconds']:.0f} s validation)"
+            )
         if score(metrics) > best:
             best, best_metrics = score(metrics), metrics
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
