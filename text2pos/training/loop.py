@@ -56,7 +56,8 @@ def start_run(conf: Any, data: Path, pointnet: Path, out: Path) -> Run:
     out.mkdir(parents=True, exist_ok=True)
     rng = seed_everything(conf.seed, rank)
     train = load_split(Path(data), "train", pointnet, conf.device)
-    val = load_split(Path(data), "val", pointnet, conf.device)
+    # validation reads the objects as they are: the rotations are for training only
+    val = load_split(Path(data), "val", pointnet, conf.device, rotations=1)
     sentences = sorted(set(train.desc_hints.ravel().tolist()))
     if conf.phrasing_share > 0:  # the words the training phrasings use too
         sentences += training_words()
