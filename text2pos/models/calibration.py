@@ -6,7 +6,7 @@ inference, never the truth. The ranking re-orders the top ``CONTEXT`` cells by a
 logistic model of P(within the nearest distance) on the cell score and the fine matcher's
 share of matched hints and their confidence: a cell whose objects the matcher finds all the
 hints in is more often the right one than a slightly better-scored cell where it finds few
-(measured: README, "Choosing `best`"). Then a logistic model per distance, on:
+(measured: README, "Which answer comes first"). Then a logistic model per distance, on:
 - the answer's cell score, its gap to the best and to the next answer's score, the gap
   between the two best scores, the scores' spread, the answer's rank;
 - how many of the other answers among the first ``CONTEXT`` lie within 5 m and 10 m of it
@@ -96,7 +96,7 @@ def reordered(order: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:
 
 def _expanded(features: np.ndarray) -> np.ndarray:
     """The features and their squares: a logistic model on both fits the curved relation
-    of score and support to the outcome (measured: README, "How sure is an answer")."""
+    of score and support to the outcome (measured: README, "Which answer comes first")."""
     return np.concatenate([features, features**2], axis=-1)
 
 
@@ -134,10 +134,7 @@ class Calibration:
     def order(self, features: np.ndarray) -> np.ndarray:
         """The order (Q, K) of K answers, best first, from their features (Q, K, F) in the
         coarse order (ties, and a calibration without ranking, keep that order)."""
-        if self.ranking is None:
-            return np.broadcast_to(np.arange(features.shape[1]), features.shape[:2]).copy()
-        columns = [FEATURES.index(name) for name in RANKING_FEATURES]
-        return np.argsort(-(features[..., columns] @ self.ranking), axis=1, kind="stable")
+        return _order(features, self.ranking)
 
     @property
     def distances(self) -> list[str]:
@@ -177,9 +174,7 @@ class Calibration:
             raise InputError("calibration: no answers to fit on")
         features = np.asarray(features, np.float64)
         ranking = _fit_ranking(features, within[min(within, key=float)], seed) if rank else None
-        calibration = cls(np.zeros(0), np.ones(0), {}, {}, ranking=ranking)
-        order = calibration.order(features)
-        features, *labels = reordered(order, features, *within.values())
+        features, *labels = reordered(_order(features, ranking), features, *within.values())
         within = dict(zip(within, labels))
         x = _expanded(features)
         flat = x.reshape(-1, x.shape[-1])
@@ -264,6 +259,14 @@ class Calibration:
         return cls(
             mean, scale, weights, bias, values.get("fitted_for"), values.get("metrics"), ranking
         )
+
+
+def _order(features: np.ndarray, ranking: np.ndarray | None) -> np.ndarray:
+    """``Calibration.order`` with the ranking's weights (None: the coarse order)."""
+    if ranking is None:
+        return np.broadcast_to(np.arange(features.shape[1]), features.shape[:2]).copy()
+    columns = [FEATURES.index(name) for name in RANKING_FEATURES]
+    return np.argsort(-(features[..., columns] @ ranking), axis=1, kind="stable")
 
 
 def _fit_ranking(features: np.ndarray, within: np.ndarray, seed: int) -> np.ndarray | None:
