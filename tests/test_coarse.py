@@ -45,6 +45,8 @@ def test_cell_encoders_ignore_order_and_padding(make):
     garbage, garbage_center = x.clone(), center.clone()
     garbage[1, 4:], garbage_center[1, 4:] = 100.0, -7.0  # padded rows must not matter
     torch.testing.assert_close(encoder(garbage, mask, garbage_center), out, atol=1e-5, rtol=1e-5)
+    with torch.no_grad():  # as at inference, where torch's layers take another code path
+        torch.testing.assert_close(encoder(x, mask, center), out, atol=1e-5, rtol=1e-5)
 
 
 def test_relative_positions_see_how_instances_lie_to_each_other():

@@ -50,6 +50,29 @@ class EdgeConvCellEncoder(nn.Module):
         return self.out(h)
 
 
+class RelativeAttentionLayer(nn.Module):
+    """A pre-norm transformer layer whose attention logits get an additive bias (B, heads,
+    N, N). Written out because the no-grad fast path of ``nn.TransformerEncoderLayer``
+    (torch 2.13, CPU) returns NaN for any non-zero float mask."""
+
+    def __init__(self, dim: int, heads: int) -> None:
+        super().__init__()
+        self.heads = heads
+        self.norm1, self.norm2 = nn.LayerNorm(dim), nn.LayerNorm(dim)
+        self.qkv = nn.Linear(dim, 3 * dim)
+        self.proj = nn.Linear(dim, dim)
+        self.ff = nn.Sequential(nn.Linear(dim, 2 * dim), nn.ReLU(), nn.Linear(2 * dim, dim))
+
+    def forward(self, x: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+        """x (B, N, D), bias (B, heads, N, N) added to the attention logits -> (B, N, D)."""
+        b, n, d = x.shape
+        qkv = self.qkv(self.norm1(x)).view(b, n, 3, self.heads, d // self.heads)
+        q, k, v = qkv.permute(2, 0, 3, 1, 4)
+        attended = F.scaled_dot_product_attention(q, k, v, attn_mask=bias)
+        x = x + self.proj(attended.transpose(1, 2).reshape(b, n, d))
+        return x + self.ff(self.norm2(x))
+
+
 class TransformerCellEncoder(nn.Module):
     """Self-attention over the cell's instances (padding masked), then max pooling. With
     ``relative_positions`` each head's attention logit of instance i for instance j gets a
@@ -60,16 +83,18 @@ class TransformerCellEncoder(nn.Module):
         self, dim: int, layers: int = 2, heads: int = 4, relative_positions: bool = False
     ) -> None:
         super().__init__()
-        layer = nn.TransformerEncoderLayer(
-            dim, heads, 2 * dim, dropout=0.0, batch_first=True, norm_first=True
-        )
-        self.transformer = nn.TransformerEncoder(
-            layer, layers, norm=nn.LayerNorm(dim), enable_nested_tensor=False
-        )
-        self.heads = heads
-        self.relative = (
-            mlp([3, dim // 4, heads], last_activation=False) if relative_positions else None
-        )
+        if relative_positions:
+            self.relative = mlp([3, dim // 4, heads], last_activation=False)
+            self.layers = nn.ModuleList(RelativeAttentionLayer(dim, heads) for _ in range(layers))
+            self.norm = nn.LayerNorm(dim)
+        else:
+            self.relative = None
+            layer = nn.TransformerEncoderLayer(
+                dim, heads, 2 * dim, dropout=0.0, batch_first=True, norm_first=True
+            )
+            self.transformer = nn.TransformerEncoder(
+                layer, layers, norm=nn.LayerNorm(dim), enable_nested_tensor=False
+            )
         self.out = nn.Linear(dim, dim)
 
     def forward(
@@ -81,11 +106,13 @@ class TransformerCellEncoder(nn.Module):
         if self.relative is None:
             h = self.transformer(x, src_key_padding_mask=~mask)
         else:
-            b, n = mask.shape
             offsets = center[:, None, :, :] - center[:, :, None, :]  # (B, N, N, 3): j - i
             bias = self.relative(offsets).permute(0, 3, 1, 2)  # (B, heads, N, N)
             bias = bias.masked_fill(~mask[:, None, None, :], float("-inf"))
-            h = self.transformer(x, mask=bias.reshape(b * self.heads, n, n))
+            h = x
+            for layer in self.layers:
+                h = layer(h, bias)
+            h = self.norm(h)
         h = h.masked_fill(~mask[..., None], float("-inf")).max(dim=1).values
         return self.out(h)
 
