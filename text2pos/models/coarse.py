@@ -18,7 +18,7 @@ from torch import nn
 
 from text2pos.config import CoarseModelConfig
 from text2pos.models.instance import InstanceEncoder
-from text2pos.models.layers import mlp
+from text2pos.models.layers import mlp, transformer
 from text2pos.models.ops import gather, knn
 from text2pos.models.text import LSTMTextEncoder, SentenceHintEncoder
 
@@ -89,12 +89,7 @@ class TransformerCellEncoder(nn.Module):
             self.norm = nn.LayerNorm(dim)
         else:
             self.relative = None
-            layer = nn.TransformerEncoderLayer(
-                dim, heads, 2 * dim, dropout=0.0, batch_first=True, norm_first=True
-            )
-            self.transformer = nn.TransformerEncoder(
-                layer, layers, norm=nn.LayerNorm(dim), enable_nested_tensor=False
-            )
+            self.transformer = transformer(dim, layers, heads)
         self.out = nn.Linear(dim, dim)
 
     def forward(

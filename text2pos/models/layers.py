@@ -13,3 +13,12 @@ def mlp(dims: list[int], last_activation: bool = True) -> nn.Sequential:
         if i < len(dims) - 2 or last_activation:
             layers.append(nn.ReLU())
     return nn.Sequential(*layers)
+
+
+def transformer(dim: int, layers: int, heads: int = 4) -> nn.TransformerEncoder:
+    """Pre-norm self-attention layers (no dropout, feed-forward width 2 * dim) with a final
+    LayerNorm; no positional encoding: the sets it reads (hints, instances) have no order."""
+    layer = nn.TransformerEncoderLayer(
+        dim, heads, 2 * dim, dropout=0.0, batch_first=True, norm_first=True
+    )
+    return nn.TransformerEncoder(layer, layers, norm=nn.LayerNorm(dim), enable_nested_tensor=False)

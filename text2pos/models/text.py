@@ -8,6 +8,8 @@ import re
 import torch
 from torch import nn
 
+from text2pos.models.layers import transformer
+
 PAD, UNK = "<pad>", "<unk>"
 
 
@@ -33,15 +35,6 @@ def encode_tokens(sentences: list[str], vocabulary: list[str], length: int = 16)
     return out
 
 
-def hint_transformer(dim: int, layers: int, heads: int = 4) -> nn.TransformerEncoder:
-    """Self-attention over the hints of a description; no positional encoding, as hint
-    order carries nothing."""
-    layer = nn.TransformerEncoderLayer(
-        dim, heads, 2 * dim, dropout=0.0, batch_first=True, norm_first=True
-    )
-    return nn.TransformerEncoder(layer, layers, norm=nn.LayerNorm(dim), enable_nested_tensor=False)
-
-
 class LSTMTextEncoder(nn.Module):
     """The paper's text branch: each hint's words through a bidirectional LSTM, then the
     hints of a description through a second bidirectional LSTM, or (``aggregation=
@@ -58,7 +51,7 @@ class LSTMTextEncoder(nn.Module):
             self.hint_lstm = nn.LSTM(2 * dim, dim, batch_first=True, bidirectional=True)
         else:
             self.hint_inp = nn.Linear(2 * dim, dim)
-            self.hint_transformer = hint_transformer(dim, layers)
+            self.hint_transformer = transformer(dim, layers)
         self.aggregation = aggregation
         self.out = nn.Linear(2 * dim, dim) if aggregation == "lstm" else nn.Linear(dim, dim)
 
@@ -107,7 +100,7 @@ class SentenceHintEncoder(nn.Module):
         self.register_buffer("mean", torch.zeros(sentence_dim))
         self.register_buffer("std", torch.ones(sentence_dim))
         self.inp = nn.Sequential(nn.Linear(sentence_dim, dim), nn.ReLU(), nn.Linear(dim, dim))
-        self.transformer = hint_transformer(dim, layers, heads)
+        self.transformer = transformer(dim, layers, heads)
         self.out = nn.Linear(dim, dim)
 
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
