@@ -64,6 +64,24 @@ def test_relative_positions_see_how_instances_lie_to_each_other():
     torch.testing.assert_close(plain(x, mask, moved), plain(x, mask, center))
 
 
+def test_edgeconv_against_naive_edges():
+    # The factored first layer against EdgeConv written out edge by edge, loops and all.
+    torch.manual_seed(0)
+    encoder = EdgeConvCellEncoder(16, k=4).eval()
+    x, mask = torch.randn(2, 7, 16), torch.ones(2, 7, dtype=torch.bool)
+    mask[1, 5:] = False
+    expected = []
+    for b in range(2):
+        real = x[b, mask[b]]
+        rows = []
+        for i in range(len(real)):
+            near = torch.cdist(real[i : i + 1], real)[0].topk(4, largest=False).indices
+            edges = torch.stack([torch.cat([real[i], real[j] - real[i]]) for j in near])
+            rows.append(encoder.edge(edges).max(0).values)
+        expected.append(encoder.out(torch.stack(rows).max(0).values))
+    torch.testing.assert_close(encoder(x, mask), torch.stack(expected), atol=1e-5, rtol=1e-4)
+
+
 @pytest.mark.parametrize("instances", [6, 7])
 @pytest.mark.parametrize("make", CELL_ENCODERS.values(), ids=CELL_ENCODERS)
 def test_cell_is_the_same_in_any_batch(make, instances):

@@ -116,6 +116,11 @@ def test_learning_rate_schedule_warms_up_and_decays_to_zero() -> None:
         CoarseConfig(schedule="step")
     with pytest.raises(ConfigError, match="warmup_epochs"):
         CoarseConfig(epochs=2, warmup_epochs=3)
+    from text2pos.config import FineConfig
+
+    assert factors(FineConfig(epochs=3, schedule="cosine"), 4)[-1] < 0.1
+    with pytest.raises(ConfigError, match="schedule"):
+        FineConfig(schedule="step")
 
 
 @pytest.mark.parametrize(

@@ -374,11 +374,14 @@ class FineConfig:
     phrasing_share: float = 0.0  # as in CoarseConfig
     omit_color: float = 0.0  # as in CoarseConfig
     omit_relation: float = 0.0
+    schedule: str = "constant"  # as in CoarseConfig
+    warmup_epochs: float = 0.0
     seed: int = 0
     device: str = "cpu"
 
     def __post_init__(self) -> None:
         _check_shares(self)
+        _check_schedule(self)
 
 
 FINE_PRESETS: dict[str, FineConfig] = {

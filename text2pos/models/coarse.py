@@ -41,10 +41,14 @@ class EdgeConvCellEncoder(nn.Module):
         """x (B, N, D) instance embeddings, mask (B, N) True for real instances -> (B, D)
         (``center``, the positions, is not read: they are in ``x`` already)."""
         idx = knn(x, self.k, mask)  # (B, N, k)
-        neighbors = gather(x, idx)  # (B, N, k, D)
         real = torch.gather(mask, 1, idx.flatten(1)).view_as(idx)  # (B, N, k)
-        center = x[:, :, None].expand_as(neighbors)
-        h = self.edge(torch.cat([center, neighbors - center], dim=-1))
+        # The first layer on [x_i, x_j - x_i] is x_i (W_c - W_o)^T + x_j W_o^T + b: computed
+        # once per instance and summed per edge, it costs k times less than on the edges.
+        first = self.edge[0]
+        w_center, w_offset = first.weight.split(x.shape[-1], dim=1)
+        own = F.linear(x, w_center - w_offset, first.bias)  # (B, N, D)
+        h = own[:, :, None] + gather(F.linear(x, w_offset), idx)  # (B, N, k, D)
+        h = self.edge[1:](h)
         h = h.masked_fill(~real[..., None], float("-inf")).max(dim=2).values
         h = h.masked_fill(~mask[..., None], float("-inf")).max(dim=1).values
         return self.out(h)

@@ -30,6 +30,7 @@ from text2pos.models.fine import FineModel
 from text2pos.training import augment, distributed
 from text2pos.training.loop import (
     fit,
+    learning_rate_schedule,
     optimizer_step,
     run_extra,
     standardize_sentences,
@@ -121,6 +122,8 @@ def main(conf: FineConfig, data: Path, pointnet: Path, out: Path) -> Path:
     standardize_sentences(model.text, run)
     trained = distributed.wrap(model)
     optimizer = torch.optim.Adam(model.parameters(), lr=conf.lr)
+    steps_per_epoch = -(-train.num_descriptions // conf.batch_size) // run.world
+    schedule = learning_rate_schedule(optimizer, conf, steps_per_epoch)
     rotations = train.features.shape[0]
 
     def epoch_batches(epoch: int) -> list[np.ndarray]:
@@ -149,7 +152,7 @@ def main(conf: FineConfig, data: Path, pointnet: Path, out: Path) -> Path:
             pose.to(conf.device),
             offsets.to(conf.device),
         )
-        return optimizer_step(optimizer, loss)
+        return optimizer_step(optimizer, loss, schedule)
 
     return fit(
         "fine",
