@@ -104,6 +104,21 @@ def test_cell_is_the_same_in_any_batch(make, instances):
         torch.testing.assert_close(encoder(x, mask, centers)[:1], alone, atol=1e-5, rtol=1e-5)
 
 
+def test_word_lstm_against_packed_sequences():
+    # Hints grouped by length against torch's packed sequences over the padded batch.
+    torch.manual_seed(0)
+    encoder = LSTMTextEncoder(30, 16)
+    tokens = torch.randint(1, 30, (9, 12))
+    lengths = torch.tensor([12, 3, 7, 3, 1, 9, 7, 12, 0])  # 0: an empty hint reads as PAD
+    tokens[torch.arange(12)[None] >= lengths[:, None]] = 0
+    packed = torch.nn.utils.rnn.pack_padded_sequence(
+        encoder.embed(tokens), lengths.clamp(min=1), batch_first=True, enforce_sorted=False
+    )
+    _, (state, _) = encoder.word_lstm(packed)
+    expected = torch.cat([state[0], state[1]], dim=-1)
+    torch.testing.assert_close(encoder.encode_hints(tokens), expected, atol=1e-6, rtol=1e-5)
+
+
 def test_text_encoders():
     vocab = build_vocabulary(
         ["The pose is west of a gray pole.", "The pose is on-top of a black box."]

@@ -23,6 +23,21 @@ def test_pointnet_shapes():
     assert logits.shape == (5, len(CLASS_NAMES))
 
 
+def test_groupings_serve_every_rotation():
+    # Sampling and grouping read distances only: computed on the object as it is, they
+    # give the features that the rotated object gives from scratch.
+    torch.manual_seed(0)
+    net = PointNet2(config.PointNetConfig()).eval()
+    points = torch.rand(6, 256, 6) * 2 - 1
+    groupings = net.groupings(points[..., :3])
+    with torch.no_grad():
+        for angle in (0.7, 2.0, -2.9):
+            rotated = rotate_z(points, torch.full((6,), angle))
+            for (c, g), (c_r, g_r) in zip(groupings, net.groupings(rotated[..., :3])):
+                assert torch.equal(c, c_r) and torch.equal(g, g_r)
+            torch.testing.assert_close(net(rotated, groupings), net(rotated))
+
+
 def test_normalize_object():
     xyz = np.array([[0.0, 0, 0], [2, 0, 0], [0, 4, 0], [2, 4, 1]])
     unit, log_size = normalize_object(xyz)
@@ -112,4 +127,16 @@ def test_cell_objects_share_samples_of_the_same_points(tiny_data, tiny_pointnet)
     for r, e in zip(rows, expected):
         torch.testing.assert_close(
             torch.from_numpy(features[0, r].astype(np.float32)), e, atol=2e-2, rtol=2e-3
+        )
+    # the other cached rotations: the object turned about z by 2 pi r / R
+    rotated = scene_features(tiny_data, name, tiny_pointnet)["features"]
+    assert rotated.shape[0] == conf.rotations > 1
+    np.testing.assert_array_equal(rotated[0], features[0])
+    points = torch.from_numpy(shared["points"][shared["distinct"][rows]])
+    for r in range(1, conf.rotations):
+        angle = torch.full((len(rows),), 2 * np.pi * r / conf.rotations)
+        with torch.no_grad():
+            expected = model.backbone(rotate_z(points, angle))
+        torch.testing.assert_close(
+            torch.from_numpy(rotated[r, rows].astype(np.float32)), expected, atol=2e-2, rtol=2e-3
         )

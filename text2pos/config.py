@@ -388,8 +388,9 @@ FINE_PRESETS: dict[str, FineConfig] = {
     "paper": FineConfig(),
     # The matching-free regressor lost to the paper's matcher on the full city's
     # validation split (README, "Choosing best"); hints with their colour or direction left
-    # out as in the coarse preset.
-    "best": FineConfig(omit_color=0.2, omit_relation=0.1),
+    # out as in the coarse preset; 10 epochs, as epochs 11 and 12 gained nothing on
+    # validation and the cosine schedule lost (README, "Models and training").
+    "best": FineConfig(epochs=10, omit_color=0.2, omit_relation=0.1),
 }
 
 

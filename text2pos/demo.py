@@ -9,6 +9,8 @@ with its top-3 cells -> how to call ``localize`` on the result.
 from __future__ import annotations
 
 import shlex
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -37,20 +39,45 @@ DEMO_FINE = config.replace(config.FINE_PRESETS["best"], epochs=10)
 def main(out: Path, workers: int = 2, device: str = "cpu") -> Path:
     """Run the chain into ``out``; returns ``out/eval/summaries.json``."""
     out = Path(out)
-    city = generate.main(config.SYNTH_PRESETS["small"], out / "city")
-    data = prepare.main(config.PrepareConfig(), city, out / "data", workers=workers)
+    seconds: dict[str, float] = {}
+
+    def timed(stage: str, run: Callable[[], Path]) -> Path:
+        start = time.perf_counter()
+        result = run()
+        seconds[stage] = time.perf_counter() - start
+        return result
+
+    city = timed("synth", lambda: generate.main(config.SYNTH_PRESETS["small"], out / "city"))
+    data = timed(
+        "prepare", lambda: prepare.main(config.PrepareConfig(), city, out / "data", workers=workers)
+    )
     run = out / "run"
-    pointnet = pretrain.main(config.replace(DEMO_PRETRAIN, device=device), data, run)
-    coarse_path = coarse.main(config.replace(DEMO_COARSE, device=device), data, pointnet, run)
-    fine_path = fine.main(config.replace(DEMO_FINE, device=device), data, pointnet, run)
-    calibrate.main(config.CalibrateConfig(device=device), data, coarse_path, fine_path, run)
-    summaries = evaluate.main(
-        config.replace(EvaluateConfig(), device=device),
-        data,
-        coarse_path,
-        fine_path,
-        "test",
-        out / "eval",
+    pointnet = timed(
+        "pointnet", lambda: pretrain.main(config.replace(DEMO_PRETRAIN, device=device), data, run)
+    )
+    coarse_path = timed(
+        "coarse",
+        lambda: coarse.main(config.replace(DEMO_COARSE, device=device), data, pointnet, run),
+    )
+    fine_path = timed(
+        "fine", lambda: fine.main(config.replace(DEMO_FINE, device=device), data, pointnet, run)
+    )
+    timed(
+        "calibrate",
+        lambda: calibrate.main(
+            config.CalibrateConfig(device=device), data, coarse_path, fine_path, run
+        ),
+    )
+    summaries = timed(
+        "evaluate",
+        lambda: evaluate.main(
+            config.replace(EvaluateConfig(), device=device),
+            data,
+            coarse_path,
+            fine_path,
+            "test",
+            out / "eval",
+        ),
     )
     localizer = Localizer.load(data, coarse_path, fine_path, split="test", device=device)
     with np.load(summaries.parent / "predictions.npz", allow_pickle=False) as f:
@@ -66,6 +93,7 @@ def main(out: Path, workers: int = 2, device: str = "cpu") -> Path:
     print(
         f"\ncity (KITTI-360 layout): {city}\ndataset: {data}\nmodels: {run}\n"
         f"evaluation: {summaries.parent}\none query with its top-3 cells: {picture}\n\n"
-        f"localize a description:\n  {command}"
+        f"localize a description:\n  {command}\n\nseconds per stage: "
+        + ", ".join(f"{stage} {t:.0f}" for stage, t in seconds.items())
     )
     return summaries

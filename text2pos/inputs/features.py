@@ -31,6 +31,7 @@ def file_digest(path: Path) -> str:
 
 # Part of what a cache records it was made from: a cache of another layout is rebuilt.
 _CACHE_LAYOUT = "distinct-objects-1"
+GROUPING_BATCH = 512
 
 
 @torch.no_grad()
@@ -64,23 +65,27 @@ def scene_features(
     if cached is None:
         cached = scene_objects(Scene(data, scene), conf.model.num_points, seed=0)
         points = torch.from_numpy(cached.pop("points"))
-        features = []
-        for r in range(rotations):
-            angle = torch.full((1,), 2 * np.pi * r / conf.rotations)
-            rows = []
-            for i in tqdm(
-                range(0, len(points), 512),
-                desc=f"{scene} features {r + 1}/{rotations}",
-                unit="batch",
-                leave=False,
-            ):
-                batch = points[i : i + 512]
-                batch = rotate_z(batch, angle.expand(len(batch))).to(device)
-                rows.append(model.backbone(batch).cpu().numpy().astype(np.float16))
-            features.append(
-                np.concatenate(rows) if rows else np.zeros((0, conf.model.feature_dim), np.float16)
-            )
-        cached["distinct_features"] = np.stack(features)
+        features = np.zeros((rotations, len(points), conf.model.feature_dim), np.float16)
+        # The sampling and grouping run once per object for all rotations (they do not
+        # change under one) in large batches, where their per-step cost is spread; the
+        # MLPs run in small batches, whose activations stay in the CPU's caches.
+        mlp_batch = 64 if device == "cpu" else GROUPING_BATCH
+        for i in tqdm(
+            range(0, len(points), GROUPING_BATCH),
+            desc=f"{scene} features ({rotations} rotations)",
+            unit="batch",
+            leave=False,
+        ):
+            chunk = points[i : i + GROUPING_BATCH].to(device)
+            groupings = model.backbone.groupings(chunk[..., :3])
+            for r in range(rotations):
+                angle = torch.full((len(chunk),), 2 * np.pi * r / conf.rotations, device=device)
+                rotated = rotate_z(chunk, angle)
+                for j in range(0, len(chunk), mlp_batch):
+                    part = [(c[j : j + mlp_batch], g[j : j + mlp_batch]) for c, g in groupings]
+                    out = model.backbone(rotated[j : j + mlp_batch], part)
+                    features[r, i + j : i + j + len(out)] = out.cpu().numpy()
+        cached["distinct_features"] = features
         save_npz(path, compressed=False, source=np.asarray(source), **cached)
     distinct = cached.pop("distinct")
     cached["features"] = cached.pop("distinct_features")[:rotations, distinct]

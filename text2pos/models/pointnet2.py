@@ -16,6 +16,8 @@ from text2pos.config import PointNetConfig
 from text2pos.models.layers import mlp
 from text2pos.models.ops import ball_query, farthest_point_sample, gather
 
+Grouping = tuple[torch.Tensor, torch.Tensor]  # centre indices (B, S), neighbours (B, S, K)
+
 
 class SetAbstraction(nn.Module):
     def __init__(self, centers: int, radius: float, neighbors: int, in_dim: int, widths) -> None:
@@ -23,12 +25,20 @@ class SetAbstraction(nn.Module):
         self.centers, self.radius, self.neighbors = centers, radius, neighbors
         self.mlp = mlp([in_dim + 3, *widths])
 
+    def grouping(self, xyz: torch.Tensor) -> Grouping:
+        """Farthest point sampling and the ball query of xyz (B, N, 3): the indices of the
+        centres (B, S) and of each centre's neighbours (B, S, K). They depend on distances
+        only, so a rotation of the points leaves them as they are."""
+        centers = farthest_point_sample(xyz, self.centers)
+        return centers, ball_query(xyz, gather(xyz, centers), self.radius, self.neighbors)
+
     def forward(
-        self, xyz: torch.Tensor, features: torch.Tensor
+        self, xyz: torch.Tensor, features: torch.Tensor, grouping: Grouping | None = None
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """xyz (B, N, 3), features (B, N, C) -> centres (B, S, 3), features (B, S, C')."""
-        centers = gather(xyz, farthest_point_sample(xyz, self.centers))
-        group = ball_query(xyz, centers, self.radius, self.neighbors)  # (B, S, K)
+        """xyz (B, N, 3), features (B, N, C) -> centres (B, S, 3), features (B, S, C');
+        ``grouping`` (of ``self.grouping``) is computed here when not given."""
+        center_index, group = self.grouping(xyz) if grouping is None else grouping
+        centers = gather(xyz, center_index)
         relative = (gather(xyz, group) - centers[:, :, None]) / self.radius
         grouped = torch.cat([relative, gather(features, group)], dim=-1)
         return centers, self.mlp(grouped).max(dim=2).values
@@ -37,8 +47,8 @@ class SetAbstraction(nn.Module):
 class PointNet2(nn.Module):
     """Object points -> one feature vector.
 
-    ``forward(points)``: points (B, N, 6), xyz in the object's unit sphere and rgb in [0, 1]
-    -> features (B, feature_dim).
+    ``forward(points, groupings=None)``: points (B, N, 6), xyz in the object's unit sphere
+    and rgb in [0, 1], optionally their ``groupings`` -> features (B, feature_dim).
     """
 
     def __init__(self, conf: PointNetConfig) -> None:
@@ -53,10 +63,21 @@ class PointNet2(nn.Module):
             [in_dim + 3, *conf.global_widths, conf.feature_dim], last_activation=False
         )
 
-    def forward(self, points: torch.Tensor) -> torch.Tensor:
-        xyz, features = points[..., :3], points[..., 3:]
+    def groupings(self, xyz: torch.Tensor) -> list[Grouping]:
+        """Every level's grouping of objects xyz (B, N, 3); the same for any rotation of
+        them about z (or any axis), so one serves all rotations of an object."""
+        out = []
         for level in self.levels:
-            xyz, features = level(xyz, features)
+            out.append(level.grouping(xyz))
+            xyz = gather(xyz, out[-1][0])
+        return out
+
+    def forward(
+        self, points: torch.Tensor, groupings: list[Grouping] | None = None
+    ) -> torch.Tensor:
+        xyz, features = points[..., :3], points[..., 3:]
+        for i, level in enumerate(self.levels):
+            xyz, features = level(xyz, features, None if groupings is None else groupings[i])
         return self.global_mlp(torch.cat([xyz, features], dim=-1)).max(dim=1).values
 
 

@@ -57,13 +57,16 @@ class LSTMTextEncoder(nn.Module):
 
     def encode_hints(self, tokens: torch.Tensor) -> torch.Tensor:
         """The word LSTM's final states (S, 2 * dim) of S hints, ``tokens`` (S, L)."""
-        words = self.embed(tokens)
-        lengths = (tokens > 0).sum(-1).clamp(min=1).cpu()
-        packed = nn.utils.rnn.pack_padded_sequence(
-            words, lengths, batch_first=True, enforce_sorted=False
-        )
-        _, (state, _) = self.word_lstm(packed)
-        return torch.cat([state[0], state[1]], dim=-1)
+        # Hints of each length run as one dense batch, without padding: a few lengths per
+        # batch, and faster on CPU than one packed sequence (the same states).
+        lengths = (tokens > 0).sum(-1).clamp(min=1)
+        rows, states = [], []
+        for length in lengths.unique().tolist():
+            same = (lengths == length).nonzero()[:, 0]
+            _, (state, _) = self.word_lstm(self.embed(tokens[same, :length]))
+            rows.append(same)
+            states.append(torch.cat([state[0], state[1]], dim=-1))
+        return torch.cat(states)[torch.cat(rows).argsort()]
 
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """Inputs: ``tokens`` (B, H, L) word ids (0 = padding), or ``hint_states``
