@@ -12,6 +12,7 @@ import pytest
 
 from text2pos import config
 from text2pos.cli import main as cli_main
+from text2pos.config import ConfigError
 from text2pos.errors import InputError
 from text2pos.evaluation import evaluate
 from text2pos.localize import Localizer
@@ -303,3 +304,29 @@ def test_calibrate_cli_refuses_bad_input(tiny_data, tiny_calibrated, tmp_path, c
     assert cli_main(args + ["--out", str(tmp_path), "--set", "distances=[5]"]) == 2
     assert "unknown key" in capsys.readouterr().err
     assert not (tmp_path / "calibration.json").exists()
+
+
+def test_calibration_phrasings_leave_colours_out(tiny_data, tiny_calibrated):
+    from text2pos.evaluation.calibrate import training_phrasings
+    from text2pos.language.reader import read_description
+
+    coarse, fine, _ = tiny_calibrated
+    localizer = Localizer.load(tiny_data, coarse, fine, split="val")
+
+    def colour_share(omit: float) -> float:
+        conf = config.CalibrateConfig(omit_color=omit)
+        hints = [
+            h
+            for row in training_phrasings(localizer, conf)
+            if row is not None
+            for sentence in row
+            for h in read_description(sentence).hints
+        ]
+        assert len(hints) > 50
+        return float(np.mean([h.color is not None for h in hints]))
+
+    kept, none = colour_share(0.0), colour_share(1.0)
+    assert kept > 0.9 and none == 0.0
+    assert kept - 0.35 < colour_share(0.2) < kept - 0.05
+    with pytest.raises(ConfigError, match="omit_color"):
+        config.CalibrateConfig(omit_color=1.5)

@@ -404,11 +404,16 @@ class CalibrateConfig:
     distances_m: tuple[float, ...] = (5.0, 10.0)
     phrasings: tuple[str, ...] = ("template", "training")
     min_hints: int = 2
+    # Share of the rewritten hints said without their colour, as people leave it out (the
+    # share ``best`` trains with); the template descriptions keep all of theirs.
+    omit_color: float = 0.2
     batch_size: int = 512
     seed: int = 0
     device: str = "cpu"
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.omit_color <= 1.0:
+            raise ConfigError(f"omit_color: {self.omit_color} is not in [0, 1]")
         if not self.distances_m or min(self.distances_m) <= 0:
             raise ConfigError("distances_m: give positive distances")
         unknown = set(self.phrasings) - {"template", "training"}

@@ -28,12 +28,12 @@ from text2pos.training import coarse, fine, pretrain
 DEMO_PRETRAIN = config.replace(
     config.PRETRAIN_PRESETS["paper"], epochs=3, max_objects=3000, rotations=2
 )
-# The constant rate: on the small city's 18 epochs the full city's warm-up and cosine lost
-# (test recall at k=1/5/10 within 5 m 0.05/0.19/0.33 against 0.07/0.22/0.37).
+# The constant rate: on the small city the full city's warm-up and cosine lost (18 epochs:
+# test recall at k=1/5/10 within 5 m 0.05/0.19/0.33 against 0.07/0.22/0.37).
 DEMO_COARSE = config.replace(
-    config.COARSE_PRESETS["best"], epochs=18, schedule="constant", warmup_epochs=0.0
+    config.COARSE_PRESETS["best"], epochs=16, schedule="constant", warmup_epochs=0.0
 )
-DEMO_FINE = config.replace(config.FINE_PRESETS["best"], epochs=10)
+DEMO_FINE = config.replace(config.FINE_PRESETS["best"], epochs=6)
 
 
 def main(out: Path, workers: int = 2, device: str = "cpu") -> Path:

@@ -6,7 +6,8 @@ positions in them); each answer's features (``models.calibration``) and whether 
 within 5 m and 10 m of the truth fit the ranking of the answers and then, in its order,
 the logistic models of each distance. The descriptions come
 in the template and rewritten by the training phrasing generator with a random 2..all of
-their hints; the held-out generator stays for the evaluation. Writes
+their hints, a fifth of them without their colour; the held-out generator stays for the
+evaluation. Writes
 ``OUT/calibration.json`` (beside ``fine.pt`` by default, where ``Localizer.load`` finds it),
 recording the digests of the checkpoints it was fitted for.
 """
@@ -30,13 +31,18 @@ from text2pos.models.calibration import CONTEXT, Calibration, reordered
 
 def training_phrasings(localizer: Localizer, conf: CalibrateConfig) -> list[list[str] | None]:
     """Each description of the database in the training generator's words, with a random
-    ``min_hints``..all of its hints, read back by the reader (None where it refused)."""
+    ``min_hints``..all of its hints and an ``omit_color`` share of their colours left out,
+    read back by the reader (None where it refused)."""
     rng = np.random.default_rng([conf.seed, 3])
     out: list[list[str] | None] = []
     for truth in described_hints(localizer.database):
         count = int(rng.integers(min(conf.min_hints, len(truth)), len(truth) + 1))
         picked = sorted(rng.choice(len(truth), count, replace=False))
-        phrased = training([truth[i] for i in picked], rng)
+        said = [
+            (name, None if rng.random() < conf.omit_color else color, relation)
+            for name, color, relation in (truth[i] for i in picked)
+        ]
+        phrased = training(said, rng)
         try:
             out.append(read_description(phrased.text).canonical())
         except InputError:
@@ -92,6 +98,7 @@ def main(conf: CalibrateConfig, data: Path, coarse: Path, fine: Path | None, out
         "config": {
             "distances_m": list(conf.distances_m),
             "min_hints": conf.min_hints,
+            "omit_color": conf.omit_color,
             "seed": conf.seed,
         },
     }

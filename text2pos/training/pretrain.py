@@ -49,7 +49,7 @@ def load_split_objects(
 
 @torch.no_grad()
 def accuracy(
-    model: ObjectClassifier, objects: dict[str, np.ndarray], device: str, batch: int = 256
+    model: ObjectClassifier, objects: dict[str, np.ndarray], device: str, batch: int = 64
 ) -> dict:
     model.eval()
     predicted = []
