@@ -31,7 +31,7 @@ DEMO_PRETRAIN = config.replace(
 # The constant rate: on the small city the full city's warm-up and cosine lost (18 epochs:
 # test recall at k=1/5/10 within 5 m 0.05/0.19/0.33 against 0.07/0.22/0.37).
 DEMO_COARSE = config.replace(
-    config.COARSE_PRESETS["best"], epochs=16, schedule="constant", warmup_epochs=0.0
+    config.COARSE_PRESETS["best"], epochs=18, schedule="constant", warmup_epochs=0.0
 )
 DEMO_FINE = config.replace(config.FINE_PRESETS["best"], epochs=6)
 
