@@ -179,7 +179,12 @@ def main(
 def _run_dask(
     address: str, root: str, scenes: list[str], conf_dict: dict[str, Any], out: str
 ) -> None:
-    from dask.distributed import Client, as_completed
+    try:
+        from dask.distributed import Client, as_completed
+    except ImportError:
+        raise InputError(
+            "--scheduler needs Dask distributed: pip install 'text2pos[dask]'"
+        ) from None
 
     with Client(address) as client:
         futures = [
