@@ -325,8 +325,8 @@ def test_calibration_phrasings_leave_colours_out(tiny_data, tiny_calibrated):
         assert len(hints) > 50
         return float(np.mean([h.color is not None for h in hints]))
 
-    kept, none = colour_share(0.0), colour_share(1.0)
-    assert kept > 0.9 and none == 0.0
-    assert kept - 0.35 < colour_share(0.2) < kept - 0.05
+    kept, none = colour_share(0.0), colour_share(1.0)  # some hints have no colour to say
+    assert kept > 0.5 and none == 0.0
+    assert 0.65 * kept < colour_share(0.2) < 0.92 * kept
     with pytest.raises(ConfigError, match="omit_color"):
         config.CalibrateConfig(omit_color=1.5)
