@@ -280,8 +280,8 @@ def _check_schedule(conf) -> None:
         raise ConfigError(f"warmup_epochs: {conf.warmup_epochs} is not in [0, epochs]")
 
 
-def _check_shares(conf) -> None:
-    for name in ("phrasing_share", "omit_color", "omit_relation"):
+def _check_shares(conf, names=("phrasing_share", "omit_color", "omit_relation")) -> None:
+    for name in names:
         value = getattr(conf, name)
         if not 0.0 <= value <= 1.0:
             raise ConfigError(f"{name}: {value} is not in [0, 1]")
@@ -412,8 +412,7 @@ class CalibrateConfig:
     device: str = "cpu"
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.omit_color <= 1.0:
-            raise ConfigError(f"omit_color: {self.omit_color} is not in [0, 1]")
+        _check_shares(self, ("omit_color",))
         if not self.distances_m or min(self.distances_m) <= 0:
             raise ConfigError("distances_m: give positive distances")
         unknown = set(self.phrasings) - {"template", "training"}
