@@ -75,10 +75,10 @@ def _coarse(preset: str, steps: int, device: str, descriptions: int) -> dict:
     model = CoarseModel(conf.model, 60, 256).to(device)
     optimizer = torch.optim.Adam(model.parameters(), lr=conf.lr)
     b = conf.batch_size
-    cells, ids = _cells(b, 16, device), np.arange(b)
+    cells, same = _cells(b, 16, device), np.eye(b, dtype=bool)
     text = _text(conf.model.text_encoder, b, conf.model.sentence_dim, device)
     seconds = _time(
-        lambda: optimizer_step(optimizer, batch_loss(model, model, text, cells, ids)),
+        lambda: optimizer_step(optimizer, batch_loss(model, model, text, cells, same)),
         steps,
         device,
     )

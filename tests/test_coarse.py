@@ -216,7 +216,9 @@ def overfit(conf, steps, tiny_data, tiny_pointnet, tmp_path):
     for _ in range(steps):
         optimizer_step(
             optimizer,
-            batch_loss(model, model, text(hints), cell_batch(split, cells), cells),
+            batch_loss(
+                model, model, text(hints), cell_batch(split, cells), cells[:, None] == cells
+            ),
         )
     model.eval()
     with torch.no_grad():
@@ -366,3 +368,31 @@ def test_training_on_fewer_and_rephrased_hints(tiny_data, tiny_pointnet, tmp_pat
     assert "fine" in json.loads(summaries.read_text())["recall"]
     with pytest.raises(config.ConfigError, match="phrasing_share"):
         config.CoarseConfig(phrasing_share=1.5)
+
+
+def test_not_negatives_are_the_cells_that_hold_the_position(tiny_data, tiny_pointnet):
+    from dataclasses import replace
+
+    from text2pos.inputs.database import load_split
+    from text2pos.training.coarse import batches, not_negatives
+
+    split = load_split(tiny_data, "train", tiny_pointnet)
+    conf = replace(config.COARSE_PRESETS["best"], batch_size=32, hard_negatives=1.0)
+    hard = batches(split, conf, np.random.default_rng(0))[0]
+    # a batch of neighbours: one scene
+    assert len(set(split.cell_scene[split.desc_cell[hard]].tolist())) == 1
+    same = not_negatives(split, hard)
+    for i, di in enumerate(hard):
+        for j, dj in enumerate(hard):
+            cell = split.desc_cell[dj]
+            x0, y0, x1, y1 = split.cell_box(np.array(cell))
+            x, y = split.desc_pose_w[di]
+            holds = split.cell_scene[cell] == split.cell_scene[split.desc_cell[di]] and (
+                x0 <= x <= x1 and y0 <= y <= y1
+            )
+            assert same[i, j] == (holds or cell == split.desc_cell[di]), (i, j)
+    assert same.diagonal().all()
+    # neighbouring cells hold each other's positions, and some neighbours are still negatives
+    cells = split.desc_cell[hard]
+    assert (same & (cells[:, None] != cells)).any()
+    assert (~same).any()

@@ -165,7 +165,7 @@ class CoarseModel(nn.Module):
 
     def loss(self, outputs: dict[str, torch.Tensor], same: torch.Tensor) -> torch.Tensor:
         """The configured loss of ``forward``'s outputs for B matching pairs; ``same`` (B, B)
-        is True where descriptions i and j share a cell (those pairs are not negatives)."""
+        is True where cell j is a right answer for description i (those pairs are not negatives)."""
         if self.conf.loss == "ranking":
             return ranking_loss(outputs["text"], outputs["cells"], same, self.conf.margin)
         return info_nce_loss(outputs["text"], outputs["cells"], same, self.temperature())
@@ -177,8 +177,8 @@ def ranking_loss(
     """The paper's bidirectional pairwise ranking loss (Kiros et al.), summed over the
     negatives and averaged over the batch.
 
-    text, cells: (B, D) unit embeddings of matching pairs; same (B, B) True where
-    descriptions i and j share a cell (those are not negatives).
+    text, cells: (B, D) unit embeddings of matching pairs; same (B, B) True where cell j is
+    a right answer for description i (those are not negatives).
     """
     sim = text @ cells.T
     positive = sim.diagonal()
@@ -195,7 +195,7 @@ def info_nce_loss(
     temperature: float | torch.Tensor,
 ) -> torch.Tensor:
     """Symmetric InfoNCE: cross-entropy of each description over the batch's cells and of
-    each cell over the descriptions; other pairs of the same cell are left out."""
+    each cell over the descriptions; the off-diagonal pairs of ``same`` are left out."""
     logits = (text @ cells.T) / temperature
     off_diagonal_same = same & ~torch.eye(len(text), dtype=torch.bool, device=text.device)
     logits = logits.masked_fill(off_diagonal_same, float("-inf"))

@@ -2,7 +2,10 @@
 
 Each training pair is a description and its ground-truth cell. Batches are random, or, for a
 ``hard_negatives`` share of them, the descriptions around one random position (so the
-batch's cells are neighbours and look alike). Validation: recall@k of the ground-truth cell
+batch's cells are neighbours and look alike). A cell that holds a description's position is
+a right answer for it, not a negative, even when it is another description's cell: at a
+10 m stride nine cells hold each position, and in a batch of neighbours nearly every
+description would otherwise meet them as negatives. Validation: recall@k of the ground-truth cell
 among all validation cells; the best epoch by the mean of recall@1/5/10 is kept.
 """
 
@@ -76,18 +79,30 @@ def retrieval_recall(
     return {str(r): float(hit[:, :r].any(1).mean()) for r in RECALL_AT}
 
 
+def not_negatives(split: CellDatabase, descriptions: np.ndarray) -> np.ndarray:
+    """(B, B) True where the ground-truth cell of description j is the cell of description i
+    or holds its position (same scene, inside the cell's box): pairs that are no negatives."""
+    cells = split.desc_cell[descriptions]
+    box = split.cell_box(cells)
+    pose = split.desc_pose_w[descriptions]
+    scene = split.cell_scene[cells]
+    low, high = box[None, :, :2], box[None, :, 2:]
+    inside = ((pose[:, None] >= low) & (pose[:, None] <= high)).all(-1)
+    return (inside & (scene[:, None] == scene[None, :])) | (cells[:, None] == cells[None, :])
+
+
 def batch_loss(
     model: CoarseModel,
     trained: torch.nn.Module,
     text_inputs: dict[str, torch.Tensor],
     cell_inputs: dict[str, torch.Tensor],
-    cells: np.ndarray,
+    same: np.ndarray,
 ) -> torch.Tensor:
-    """The model's loss on B descriptions and their ground-truth cells (ids ``cells`` (B,):
-    pairs that share a cell are not negatives). ``trained`` is ``model`` or its DDP wrapper."""
+    """The model's loss on B descriptions and their ground-truth cells; ``same`` (B, B) is
+    True for the pairs that are no negatives (``not_negatives``). ``trained`` is ``model``
+    or its DDP wrapper."""
     outputs = trained(text_inputs, cell_inputs)
-    same = torch.from_numpy(cells[:, None] == cells[None, :]).to(outputs["text"].device)
-    return model.loss(outputs, same)
+    return model.loss(outputs, torch.from_numpy(same).to(outputs["text"].device))
 
 
 def main(conf: CoarseConfig, data: Path, pointnet: Path, out: Path) -> Path:
@@ -122,7 +137,7 @@ def main(conf: CoarseConfig, data: Path, pointnet: Path, out: Path) -> Path:
             trained,
             to_device(text(hints), conf.device),
             to_device(cell_inputs, conf.device),
-            cells,
+            not_negatives(train, descriptions),
         )
         return optimizer_step(optimizer, loss, schedule)
 
