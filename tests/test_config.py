@@ -134,3 +134,8 @@ def test_learning_rate_schedule_warms_up_and_decays_to_zero() -> None:
 def test_coarse_model_options_that_do_not_fit_are_refused(model, message):
     with pytest.raises(ConfigError, match=message):
         config.replace(config.COARSE_PRESETS["best"], model=model)
+
+
+def test_free_omit_color_is_a_share():
+    with pytest.raises(ConfigError, match="free_omit_color"):
+        config.EvaluateConfig(free_omit_color=1.5)

@@ -476,3 +476,21 @@ def test_reader_accuracy_counts_hints_not_read_as_wrong():
     )
     counts = reader_accuracy(phrased, read_description(phrased.text))
     assert counts == {"class": 1, "color": 1, "relation": 1, "all": 1, "hints": 2}
+
+
+def test_held_out_colours_left_out_follow_the_share():
+    import numpy as np
+
+    from text2pos.config import EvaluateConfig
+    from text2pos.language.phrasing import HELD_OUT_OMIT_COLOR, held_out
+
+    assert EvaluateConfig().free_omit_color == HELD_OUT_OMIT_COLOR
+    hints = [("lamp", "gray", "west"), ("pole", "black", "north")] * 200
+
+    def said(share: float) -> float:
+        written = held_out(hints, np.random.default_rng(0), share).written
+        return np.mean([color is not None for _, color, _ in written])
+
+    assert said(0.0) == 1.0
+    assert said(1.0) == 0.0
+    assert abs(said(HELD_OUT_OMIT_COLOR) - (1 - HELD_OUT_OMIT_COLOR)) < 0.04

@@ -41,7 +41,13 @@ from text2pos.evaluation import plots
 from text2pos.evaluation.report import markdown_report
 from text2pos.inputs.database import CellDatabase, description_hints, hint_positions
 from text2pos.io import save_npz, write_json, write_text
-from text2pos.language.phrasing import Described, Phrased, held_out, reader_accuracy
+from text2pos.language.phrasing import (
+    HELD_OUT_OMIT_COLOR,
+    Described,
+    Phrased,
+    held_out,
+    reader_accuracy,
+)
 from text2pos.language.reader import Hint, read_description
 from text2pos.localize import Localizer
 from text2pos.metrics import eps_key, errors_m, match_precision_recall, recall_at, reliability
@@ -127,10 +133,13 @@ def described_hints(db: CellDatabase) -> list[list[Described]]:
     ]
 
 
-def held_out_phrasings(db: CellDatabase, seed: int) -> list[Phrased]:
-    """Every description of the database rewritten by the held-out generator (seeded)."""
+def held_out_phrasings(
+    db: CellDatabase, seed: int, omit_color: float = HELD_OUT_OMIT_COLOR
+) -> list[Phrased]:
+    """Every description of the database rewritten by the held-out generator (seeded), a
+    share ``omit_color`` of the colours left out."""
     rng = np.random.default_rng([seed, 2])
-    return [held_out(truth, rng) for truth in described_hints(db)]
+    return [held_out(truth, rng, omit_color) for truth in described_hints(db)]
 
 
 def free_phrasing(
@@ -281,7 +290,7 @@ def main(
     calibrated = {"fine": predictions}
     if conf.phrasing == "free":
         free_hints, written, reader = free_phrasing(
-            held_out_phrasings(localizer.database, conf.seed)
+            held_out_phrasings(localizer.database, conf.seed, conf.free_omit_color)
         )
         free = predict(localizer, conf, free_hints)
         perfect = predict(localizer, conf, written)

@@ -104,12 +104,17 @@ _COLORS = {
 _PLURAL_NAMES = {"trees", "bushes", "shrubs", "set of traffic lights"}
 
 
+# The share of colours the held-out generator leaves out by default. People leave some out,
+# but how many is a guess: the hand-written descriptions leave out 1.4 %.
+HELD_OUT_OMIT_COLOR = 0.15
+
+
 def _object_phrase(
-    rng: np.random.Generator, class_name: str, color: str | None
+    rng: np.random.Generator, class_name: str, color: str | None, omit_color: float
 ) -> tuple[str, str | None]:
-    """The phrase for an object, and the colour it says (people leave some out)."""
+    """The phrase for an object, and the colour it says (``omit_color`` of them left out)."""
     name = str(rng.choice(_NAMES[class_name]))
-    said = color if color is not None and rng.random() < 0.85 else None
+    said = color if color is not None and rng.random() < 1 - omit_color else None
     words = f"{rng.choice(_COLORS[said])} {name}" if said else name
     if name in _PLURAL_NAMES:
         return ("some " if rng.random() < 0.5 else "") + words, said
@@ -117,12 +122,15 @@ def _object_phrase(
     return f"{article if rng.random() < 0.7 else 'the'} {words}", said
 
 
-def held_out(hints: list[Described], rng: np.random.Generator) -> Phrased:
+def held_out(
+    hints: list[Described], rng: np.random.Generator, omit_color: float = HELD_OUT_OMIT_COLOR
+) -> Phrased:
     """One description of ``hints`` (class, colour or None, relation: north/east/south/
-    west/on-top) in the held-out frames and names, one sentence per hint."""
+    west/on-top) in the held-out frames and names, one sentence per hint, with a share
+    ``omit_color`` of the colours left out."""
     sentences, written = [], []
     for class_name, color, relation in hints:
-        obj, said = _object_phrase(rng, class_name, color)
+        obj, said = _object_phrase(rng, class_name, color, omit_color)
         written.append((class_name, said, relation))
         if relation == "on-top":
             frame = str(rng.choice(_ON_TOP_FRAMES))
