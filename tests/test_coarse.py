@@ -105,7 +105,8 @@ def test_cell_is_the_same_in_any_batch(make, instances):
 
 
 def test_word_lstm_against_packed_sequences():
-    # Hints grouped by length against torch's packed sequences over the padded batch.
+    # Hints grouped by length (training) against torch's packed sequences over the padded
+    # batch.
     torch.manual_seed(0)
     encoder = LSTMTextEncoder(30, 16)
     tokens = torch.randint(1, 30, (9, 12))
@@ -117,6 +118,10 @@ def test_word_lstm_against_packed_sequences():
     _, (state, _) = encoder.word_lstm(packed)
     expected = torch.cat([state[0], state[1]], dim=-1)
     torch.testing.assert_close(encoder.encode_hints(tokens), expected, atol=1e-6, rtol=1e-5)
+    with torch.no_grad():  # the packed path of inference, against the training path
+        torch.testing.assert_close(
+            encoder.encode_hints(tokens), expected.detach(), atol=1e-6, rtol=1e-5
+        )
 
 
 def test_text_encoders():
