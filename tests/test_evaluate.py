@@ -152,6 +152,17 @@ def test_free_phrasing_rows_and_reader_accuracy(evaluation, tiny_data, tiny_mode
     accuracy = reader["hint_accuracy"]
     assert accuracy["all"] <= min(accuracy["class"], accuracy["color"], accuracy["relation"])
     assert accuracy["class"] > 0.9  # the held-out names are mostly everyday words it knows
-    assert "Held-out phrasing" in (tmp_path / "free" / "report.md").read_text()
+    assert (
+        "Held-out phrasing (`*_free` rows, with 15% of the colours left out)"
+        in (tmp_path / "free" / "report.md").read_text()
+    )
+    # every colour said: the reader gets more colours to read, and the template rows stay
+    conf = config.replace(conf, free_omit_color=0.0)
+    said = json.loads(
+        evaluate.main(conf, tiny_data, coarse, fine, "test", tmp_path / "all").read_text()
+    )
+    assert said["reader"]["colours_left_out"] == 0.0
+    assert said["recall"]["fine"] == template["recall"]["fine"]
+    assert said["recall"]["fine_free"] != summaries["recall"]["fine_free"]
     with pytest.raises(config.ConfigError, match="phrasing"):
         config.EvaluateConfig(phrasing="poetry")

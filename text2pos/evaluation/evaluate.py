@@ -320,7 +320,7 @@ def main(
         "fine": None if fine is None else str(fine),
     }
     if reader is not None:
-        summaries["reader"] = reader
+        summaries["reader"] = {**reader, "colours_left_out": conf.free_omit_color}
     if fine_ablation is not None:
         summaries["fine_stage"] = fine_ablation
     if localizer.calibration is not None:

@@ -31,7 +31,8 @@ def markdown_report(summaries: dict) -> str:
     if reader:
         a = reader["hint_accuracy"]
         parts.append(
-            f"\nHeld-out phrasing (`*_free` rows): the reader got {a['all']:.2f} of "
+            f"\nHeld-out phrasing (`*_free` rows, with {reader['colours_left_out']:.0%} of the "
+            f"colours left out): the reader got {a['all']:.2f} of "
             f"{reader['hints']} hints fully right (class {a['class']:.2f}, colour "
             f"{a['color']:.2f}, relation {a['relation']:.2f}); "
             f"{reader['refused_descriptions']} descriptions refused. `fine_free_as_written`: "
