@@ -393,7 +393,7 @@ def test_not_negatives_are_the_cells_that_hold_the_position(tiny_data, tiny_poin
             x0, y0, x1, y1 = split.cell_box(np.array(cell))
             x, y = split.desc_pose_w[di]
             holds = split.cell_scene[cell] == split.cell_scene[split.desc_cell[di]] and (
-                x0 <= x <= x1 and y0 <= y <= y1
+                x0 <= x < x1 and y0 <= y < y1
             )
             assert same[i, j] == (holds or cell == split.desc_cell[di]), (i, j)
     assert same.diagonal().all()
@@ -401,3 +401,14 @@ def test_not_negatives_are_the_cells_that_hold_the_position(tiny_data, tiny_poin
     cells = split.desc_cell[hard]
     assert (same & (cells[:, None] != cells)).any()
     assert (~same).any()
+    # a box is half-open: its low edges hold a position, its high edges do not
+    x0, y0, x1, y1 = split.cell_box(np.array(0))
+    scene = split.cell_scene[0]
+    corners = np.array([[x0, y0], [x1 - 1e-3, y1 - 1e-3], [x1, y0], [x0, y1]])
+    assert split.holds(np.zeros(4, int), np.full(4, scene), corners).tolist() == [
+        True,
+        True,
+        False,
+        False,
+    ]
+    assert not split.holds(np.array(0), np.array(scene + 1), corners[0])

@@ -162,11 +162,7 @@ def top3_figure(
                 pick = xy[:: max(1, len(xy) // 800)]
                 ax.scatter(*pick.T, s=0.3, color=CLASS_COLORS.get(obj["class_name"], "k"))
                 present.add(obj["class_name"])
-            holds = (
-                db.cell_scene[predictions["truth_cell"][q]] == s
-                and box[0] <= truth[0] < box[2]
-                and box[1] <= truth[1] < box[3]
-            )
+            holds = db.holds(np.array(c), db.cell_scene[predictions["truth_cell"][q]], truth)
             if db.cell_scene[predictions["truth_cell"][q]] == s:
                 ax.plot(*truth, "*", color="gold", markersize=14, markeredgecolor="k")
             ax.plot(*predictions["fine_xy"][q, j], "x", color="k", markersize=10, mew=2)

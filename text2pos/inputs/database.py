@@ -71,6 +71,14 @@ class CellDatabase:
         corner = self.cell_corner(cells)
         return np.concatenate([corner, corner + self.cell_size[cells][..., None]], axis=-1)
 
+    def holds(self, cells: np.ndarray, scene: np.ndarray, xy_w: np.ndarray) -> np.ndarray:
+        """True (...) where ``cells`` (...) hold world positions ``xy_w`` (..., 2) of scenes
+        ``scene`` (...); a box is half-open, ``[x0, x1) x [y0, y1)``, as when the dataset
+        assigns positions to cells."""
+        box = self.cell_box(cells)
+        inside = ((xy_w >= box[..., :2]) & (xy_w < box[..., 2:])).all(-1)
+        return inside & (self.cell_scene[cells] == scene)
+
     def to_world(self, cells: np.ndarray, xy: np.ndarray) -> np.ndarray:
         """Cell-frame positions (..., 2) in ``cells`` (...) as world xy (..., 2)."""
         return self.cell_corner(cells) + xy * self.cell_size[cells][..., None]

@@ -83,12 +83,10 @@ def not_negatives(split: CellDatabase, descriptions: np.ndarray) -> np.ndarray:
     """(B, B) True where the ground-truth cell of description j is the cell of description i
     or holds its position (same scene, inside the cell's box): pairs that are no negatives."""
     cells = split.desc_cell[descriptions]
-    box = split.cell_box(cells)
     pose = split.desc_pose_w[descriptions]
     scene = split.cell_scene[cells]
-    low, high = box[None, :, :2], box[None, :, 2:]
-    inside = ((pose[:, None] >= low) & (pose[:, None] <= high)).all(-1)
-    return (inside & (scene[:, None] == scene[None, :])) | (cells[:, None] == cells[None, :])
+    holds = split.holds(cells[None, :], scene[:, None], pose[:, None])
+    return holds | (cells[:, None] == cells[None, :])
 
 
 def batch_loss(
