@@ -268,9 +268,11 @@ def test_presets_train_end_to_end(preset, model, tiny_data, tiny_pointnet, tmp_p
     model.load_state_dict(payload["state_dict"])
 
 
-def test_torchrun_two_processes(tiny_data, tiny_pointnet, tmp_path):
+@pytest.mark.parametrize("stage, port", [("coarse", 29517), ("fine", 29518)])
+def test_torchrun_two_processes(tiny_data, tiny_pointnet, tmp_path, stage, port):
     """The same command under torchrun with 2 CPU processes (gloo): ranks end with identical
-    weights and the loss falls."""
+    weights and the loss falls. DDP fails on a parameter that no loss reaches, as the fine
+    model's unused description layers were."""
     import os
     import subprocess
     import sys
@@ -283,11 +285,11 @@ def test_torchrun_two_processes(tiny_data, tiny_pointnet, tmp_path):
         "--nproc_per_node",
         "2",
         "--master_port",
-        "29517",
+        str(port),
         "-m",
         "text2pos.cli",
         "train",
-        "coarse",
+        stage,
         "--data",
         str(tiny_data),
         "--out",
@@ -302,7 +304,7 @@ def test_torchrun_two_processes(tiny_data, tiny_pointnet, tmp_path):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     result = subprocess.run(command, capture_output=True, text=True, env=env, timeout=600)
     assert result.returncode == 0, result.stderr[-2000:]
-    metrics = torch.load(out / "coarse.pt", weights_only=True)["metrics"]
+    metrics = torch.load(out / f"{stage}.pt", weights_only=True)["metrics"]
     assert metrics["world_size"] == 2 and metrics["ranks_identical"]
     losses = [h["loss"] for h in metrics["history"]]
     assert losses[-1] < losses[0]

@@ -93,6 +93,40 @@ def test_version_1_checkpoints_load(tmp_path):
     assert loaded.temperature().item() == pytest.approx(model.temperature().item())
 
 
+@pytest.mark.parametrize("text_encoder, unused", [("lstm", "hint_lstm"), ("sentence", "out")])
+def test_version_2_fine_checkpoints_load(tmp_path, text_encoder, unused):
+    """A fine checkpoint of format version 2, whose text encoder made a description it
+    never used, loads without those weights and gives the same hint embeddings."""
+    from text2pos.models.fine import FineModel
+    from text2pos.models.text import LSTMTextEncoder, SentenceHintEncoder
+
+    conf = config.replace(config.FINE_PRESETS["best"], model={"text_encoder": text_encoder})
+    model = FineModel(conf.model, 10, 8).eval()
+    if text_encoder == "lstm":
+        old_text = LSTMTextEncoder(10, conf.model.dim)
+    else:
+        old_text = SentenceHintEncoder(conf.model.sentence_dim, conf.model.dim)
+    old_weights = {f"text.{k}": v for k, v in old_text.state_dict().items() if k.startswith(unused)}
+    assert old_weights and not set(old_weights) & set(model.state_dict())
+    payload = {
+        "format_version": 2,
+        "kind": "fine",
+        "state_dict": {**model.state_dict(), **old_weights},
+        "config": config.to_dict(conf),
+        "extra": {"vocabulary": ["w"] * 10, "feature_dim": 8},
+        "metrics": {},
+    }
+    torch.save(payload, tmp_path / "fine.pt")
+    assert load_checkpoint(tmp_path / "fine.pt", "fine")["format_version"] == FORMAT_VERSION
+    loaded, _, _ = load_model(tmp_path / "fine.pt", "fine")
+    if text_encoder == "lstm":
+        batch = {"tokens": torch.randint(1, 10, (2, 3, 5))}
+    else:
+        batch = {"hint_embeddings": torch.randn(2, 3, conf.model.sentence_dim)}
+    with torch.no_grad():
+        assert torch.equal(loaded.text(batch)["hints"], model.text(batch)["hints"])
+
+
 def test_learning_rate_schedule_warms_up_and_decays_to_zero() -> None:
     from text2pos.config import CoarseConfig
     from text2pos.training.loop import learning_rate_schedule

@@ -4,7 +4,8 @@ a format version, saved so that ``torch.load(path, weights_only=True)`` loads th
 Older format versions are upgraded on load, so a checkpoint keeps loading in later
 versions of text2pos: version 1 kept the coarse loss and temperatures and the fine
 translation weight in the training config; version 2 keeps them in the model's config
-(the model owns its loss)."""
+(the model owns its loss); version 3's fine model has no layers that make a description
+of the hints (version 2's made one and never used it)."""
 
 from __future__ import annotations
 
@@ -21,7 +22,7 @@ from text2pos.models.coarse import CoarseModel
 from text2pos.models.fine import FineModel
 from text2pos.models.pointnet2 import ObjectClassifier
 
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 # Version 1 fields that moved into the model config, and their names there.
 _V1_MODEL_FIELDS = {
     "coarse": {
@@ -58,8 +59,8 @@ def save_checkpoint(
     return Path(path)
 
 
-def _upgrade(payload: dict[str, Any]) -> dict[str, Any]:
-    """A version 1 payload in the layout of the current version."""
+def _upgrade_1(payload: dict[str, Any]) -> dict[str, Any]:
+    """A version 1 payload in the layout of version 2."""
     config = dict(payload.get("config") or {})
     model = dict(config.get("model") or {})
     for old, new in _V1_MODEL_FIELDS.get(payload["kind"], {}).items():
@@ -67,7 +68,23 @@ def _upgrade(payload: dict[str, Any]) -> dict[str, Any]:
             model[new] = config.pop(old)
     if "model" in config or model:
         config["model"] = model
-    return {**payload, "config": config, "format_version": FORMAT_VERSION}
+    return {**payload, "config": config, "format_version": 2}
+
+
+def _upgrade_2(payload: dict[str, Any]) -> dict[str, Any]:
+    """A version 2 payload in the layout of version 3: a fine model's text encoder loses
+    the weights that made the unused description."""
+    state = payload["state_dict"]
+    if payload["kind"] == "fine" and isinstance(state, dict):
+        model = (payload.get("config") or {}).get("model") or {}
+        unused = ("text.hint_lstm.",)
+        if model.get("text_encoder") == "sentence":
+            unused = ("text.out.",)
+        state = {k: v for k, v in state.items() if not k.startswith(unused)}
+    return {**payload, "state_dict": state, "format_version": 3}
+
+
+_UPGRADES = {1: _upgrade_1, 2: _upgrade_2}
 
 
 def load_checkpoint(path: Path, kind: str) -> dict[str, Any]:
@@ -84,8 +101,8 @@ def load_checkpoint(path: Path, kind: str) -> dict[str, Any]:
         raise InputError(f"{path}: not a text2pos checkpoint")
     if payload["kind"] != kind:
         raise InputError(f"{path}: a {payload['kind']} checkpoint, expected {kind}")
-    if payload["format_version"] == 1:
-        payload = _upgrade(payload)
+    while isinstance(payload["format_version"], int) and payload["format_version"] in _UPGRADES:
+        payload = _UPGRADES[payload["format_version"]](payload)
     if payload["format_version"] != FORMAT_VERSION:
         raise InputError(
             f"{path}: checkpoint format version {payload['format_version']}, "

@@ -195,9 +195,9 @@ class FineModel(nn.Module):
         self.conf = conf
         self.instances = InstanceEncoder(feature_dim, conf.dim, with_size=conf.size_embedding)
         if conf.text_encoder == "lstm":
-            self.text = LSTMTextEncoder(vocabulary_size, conf.dim)
+            self.text = LSTMTextEncoder(vocabulary_size, conf.dim, describe=False)
         else:
-            self.text = SentenceHintEncoder(conf.sentence_dim, conf.dim)
+            self.text = SentenceHintEncoder(conf.sentence_dim, conf.dim, describe=False)
         if conf.kind == "matcher":
             self.head = HintMatcher(conf.dim, conf.blocks, conf.sinkhorn_iterations, conf.threshold)
         else:

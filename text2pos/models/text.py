@@ -40,21 +40,30 @@ class LSTMTextEncoder(nn.Module):
     """The paper's text branch: each hint's words through a bidirectional LSTM, then the
     hints of a description through a second bidirectional LSTM, or (``aggregation=
     "transformer"``) through self-attention over the hints and max pooling, as later
-    methods do (Text2Loc's hierarchical transformer)."""
+    methods do (Text2Loc's hierarchical transformer). Without ``describe`` (the fine
+    model's, which reads each hint on its own) there is no description, nor the layers
+    that make it."""
 
     def __init__(
-        self, vocabulary_size: int, dim: int, aggregation: str = "lstm", layers: int = 2
+        self,
+        vocabulary_size: int,
+        dim: int,
+        aggregation: str = "lstm",
+        layers: int = 2,
+        describe: bool = True,
     ) -> None:
         super().__init__()
         self.embed = nn.Embedding(vocabulary_size, dim, padding_idx=0)
         self.word_lstm = nn.LSTM(dim, dim, batch_first=True, bidirectional=True)
-        if aggregation == "lstm":
+        self.aggregation = aggregation if describe else None
+        if self.aggregation == "lstm":
             self.hint_lstm = nn.LSTM(2 * dim, dim, batch_first=True, bidirectional=True)
-        else:
+        elif self.aggregation == "transformer":
             self.hint_inp = nn.Linear(2 * dim, dim)
             self.hint_transformer = transformer(dim, layers)
-        self.aggregation = aggregation
-        self.out = nn.Linear(2 * dim, dim) if aggregation == "lstm" else nn.Linear(dim, dim)
+        self.out = (
+            nn.Linear(dim, dim) if self.aggregation == "transformer" else nn.Linear(2 * dim, dim)
+        )
 
     def encode_hints(self, tokens: torch.Tensor) -> torch.Tensor:
         """The word LSTM's final states (S, 2 * dim) of S hints, ``tokens`` (S, L)."""
@@ -80,7 +89,7 @@ class LSTMTextEncoder(nn.Module):
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """Inputs: ``tokens`` (B, H, L) word ids (0 = padding), or ``hint_states``
         (B, H, 2 * dim), the hints already through ``encode_hints``.
-        Returns: ``description`` (B, dim) and ``hints`` (B, H, dim)."""
+        Returns: ``hints`` (B, H, dim) and, with ``describe``, ``description`` (B, dim)."""
         if "hint_states" in batch:
             hint = batch["hint_states"]
         else:
@@ -91,6 +100,8 @@ class LSTMTextEncoder(nn.Module):
                 batch["tokens"].reshape(b * h, length), dim=0, return_inverse=True
             )
             hint = self.encode_hints(distinct)[inverse].reshape(b, h, -1)
+        if self.aggregation is None:
+            return {"hints": self.out(hint)}
         if self.aggregation == "transformer":
             hints = self.hint_transformer(self.hint_inp(hint))
             return {"description": self.out(hints.max(dim=1).values), "hints": hints}
@@ -102,9 +113,11 @@ class LSTMTextEncoder(nn.Module):
 class SentenceHintEncoder(nn.Module):
     """A trained head over frozen per-hint sentence embeddings: a linear map, a transformer
     over the hints of a description (no positional encoding: hint order carries nothing),
-    and max pooling."""
+    and max pooling (without ``describe``, the fine model's, no pooling: the hints only)."""
 
-    def __init__(self, sentence_dim: int, dim: int, layers: int = 2, heads: int = 4) -> None:
+    def __init__(
+        self, sentence_dim: int, dim: int, layers: int = 2, heads: int = 4, describe: bool = True
+    ) -> None:
         super().__init__()
         # Template hints are close together in the sentence space; standardising the frozen
         # embeddings (statistics of the training hints, set by ``set_statistics``) spreads
@@ -113,13 +126,15 @@ class SentenceHintEncoder(nn.Module):
         self.register_buffer("std", torch.ones(sentence_dim))
         self.inp = nn.Sequential(nn.Linear(sentence_dim, dim), nn.ReLU(), nn.Linear(dim, dim))
         self.transformer = transformer(dim, layers, heads)
-        self.out = nn.Linear(dim, dim)
+        self.out = nn.Linear(dim, dim) if describe else None
 
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """Inputs: ``hint_embeddings`` (B, H, sentence_dim).
-        Returns: ``description`` (B, dim) and ``hints`` (B, H, dim)."""
+        Returns: ``hints`` (B, H, dim) and, with ``describe``, ``description`` (B, dim)."""
         standard = (batch["hint_embeddings"] - self.mean) / self.std
         hints = self.transformer(self.inp(standard))
+        if self.out is None:
+            return {"hints": hints}
         return {"description": self.out(hints.max(dim=1).values), "hints": hints}
 
     @torch.no_grad()
