@@ -10,11 +10,13 @@ def masks(m_valid, n_valid, m, n):
     return hint, obj
 
 
-def test_sinkhorn_marginals_with_padding():
+@pytest.mark.parametrize("grad", [True, False])
+def test_sinkhorn_marginals_with_padding(grad):
     torch.manual_seed(0)
     hint_mask, object_mask = masks([6, 4], [16, 9], 6, 16)
     scores = torch.randn(2, 6, 16) * 3
-    p = log_sinkhorn(scores, torch.tensor(0.5), hint_mask, object_mask, iterations=200).exp()
+    with torch.set_grad_enabled(grad):
+        p = log_sinkhorn(scores, torch.tensor(0.5), hint_mask, object_mask, iterations=200).exp()
     for b, (m, n) in enumerate([(6, 16), (4, 9)]):
         torch.testing.assert_close(p[b, :m].sum(-1), torch.ones(m), atol=1e-4, rtol=0)
         torch.testing.assert_close(p[b, :, :n].sum(-2), torch.ones(n), atol=1e-4, rtol=0)
@@ -22,6 +24,26 @@ def test_sinkhorn_marginals_with_padding():
         assert p[b, :, -1].sum().item() == pytest.approx(m, abs=1e-3)  # dustbin column
         assert p[b, m:-1].sum().item() < 1e-6 and p[b, :, n:-1].sum().item() < 1e-6  # padding
     assert torch.isfinite(p).all()
+
+
+@pytest.mark.parametrize("spread", [1.0, 10.0, 40.0])
+def test_sinkhorn_without_gradients_is_the_log_form(spread):
+    """Without gradients the iterations run in the scaling form (float64); they must give
+    the log form's assignment, padding included, for small and very large scores."""
+    torch.manual_seed(1)
+    hint_mask, object_mask = masks([6, 3, 6], [16, 9, 1], 6, 16)
+    scores = torch.randn(3, 6, 16) * spread
+    dustbin = torch.tensor(0.7)
+    log_form = log_sinkhorn(scores, dustbin, hint_mask, object_mask)
+    with torch.no_grad():
+        scaling_form = log_sinkhorn(scores, dustbin, hint_mask, object_mask)
+    rows = torch.cat([hint_mask, torch.ones(3, 1, dtype=torch.bool)], 1)
+    cols = torch.cat([object_mask, torch.ones(3, 1, dtype=torch.bool)], 1)
+    valid = rows[:, :, None] & cols[:, None, :]
+    torch.testing.assert_close(scaling_form.exp(), log_form.detach().exp(), atol=1e-5, rtol=0)
+    real = valid & (log_form.detach() > -30)  # log values where the mass is not ~0
+    torch.testing.assert_close(scaling_form[real], log_form.detach()[real], atol=1e-3, rtol=0)
+    assert torch.isfinite(scaling_form).all() and (scaling_form[~valid] < -1e8).all()
 
 
 def test_sinkhorn_finds_the_obvious_matching():
