@@ -108,9 +108,9 @@ def test_cached_hint_states_give_the_text_encoders_outputs(localizer):
     from text2pos.localize import HintStates
 
     hints = [read_description(a_description(localizer, d)).canonical() for d in range(4)]
-    for model, inputs in (
-        (localizer.coarse, localizer.coarse_text),
-        (localizer.fine, localizer.fine_text),
+    for model, inputs, keys in (
+        (localizer.coarse, localizer.coarse_text, {"description", "hints"}),
+        (localizer.fine, localizer.fine_text, {"hints"}),  # the fine model reads hints only
     ):
         assert isinstance(inputs, HintStates)
         tokens = TextInputs("lstm", inputs.vocabulary)(hints)
@@ -118,7 +118,7 @@ def test_cached_hint_states_give_the_text_encoders_outputs(localizer):
             full = model.text(tokens)
             first = model.text(inputs(hints))
             again = model.text(inputs(hints[::-1]))
-        assert set(full) == {"description", "hints"}
+        assert set(full) == keys
         for key, a in full.items():
             b, c = first[key], again[key]
             torch.testing.assert_close(b, a, rtol=1e-4, atol=1e-5)
