@@ -159,6 +159,24 @@ def test_a_calibration_of_format_1_keeps_the_coarse_order():
     np.testing.assert_array_equal(old.order(features)[7], np.arange(4))
 
 
+def test_a_calibration_knows_the_hint_counts_it_was_fitted_on():
+    rng = np.random.default_rng(6)
+    features = rng.normal(size=(300, 4, len(FEATURES)))
+    features[..., column("num_hints")] = rng.integers(2, 7, size=(300, 1))  # 2..6 hints
+    values = Calibration.fit(features, {"5": features[..., 0] > 0}).to_dict()
+    assert values["num_hints"] == [2, 6]
+    calibration = Calibration.from_dict(values)
+    assert [calibration.extrapolates(n) for n in (1, 2, 6, 7, 10)] == [
+        True,
+        False,
+        False,
+        True,
+        True,
+    ]
+    del values["num_hints"]  # a file of before it was recorded: nothing to warn about
+    assert not Calibration.from_dict(values).extrapolates(10)
+
+
 @pytest.mark.parametrize(
     "change, message",
     [
@@ -172,6 +190,9 @@ def test_a_calibration_of_format_1_keeps_the_coarse_order():
         (lambda d: d["ranking"].update(features=["score"]), "malformed.*other features"),
         (lambda d: d["ranking"].update(weights=[1.0]), "malformed.*ranking weights"),
         (lambda d: d.update(ranking=[1.0, 2.0, 3.0]), "malformed"),
+        (lambda d: d.update(num_hints=[6, 2]), "malformed.*num_hints"),
+        (lambda d: d.update(num_hints=[2.5, 6]), "malformed.*num_hints"),
+        (lambda d: d.update(num_hints=6), "malformed.*num_hints"),
     ],
 )
 def test_malformed_calibration_is_refused(change, message):
@@ -200,8 +221,14 @@ def test_calibrate_writes_plain_json_the_localizer_uses(tiny_data, tiny_calibrat
     assert values["features"] == list(FEATURES)
     assert values["metrics"]["answers"] > 0
     assert set(values["weights"]) == {"5", "10"}
+    assert values["num_hints"] == [2, 6]  # min_hints 2 .. the template's 6
     localizer = Localizer.load(tiny_data, coarse, fine, split="test")
     assert localizer.calibration is not None  # found beside fine.pt
+    one = localizer.localize("The pose is west of a gray pole.", k=1)
+    assert any(
+        w.startswith("confidence fitted on descriptions of 2 to 6 hints, not 1")
+        for w in one.warnings
+    )
     result = localizer.localize("The pose is west of a gray pole. I'm on the pavement.", k=3)
     assert len(result) == 3
     for answer in result:

@@ -48,6 +48,14 @@ def test_half_open_boundary():
     assert in_box(xy, np.array([0.0, 0.0, 30.0, 30.0])).tolist() == [True, False, True, False]
 
 
+def test_in_box_broadcasts_points_against_boxes():
+    xyz = np.array([[1.0, 1.0, 7.0], [12.0, 3.0, -2.0]])  # z is not read
+    boxes = np.array([[0.0, 0.0, 10.0, 10.0], [10.0, 0.0, 20.0, 10.0], [1.0, 1.0, 2.0, 2.0]])
+    table = in_box(xyz[:, None], boxes[None, :])
+    assert table.shape == (2, 3)
+    assert table.tolist() == [[True, False, True], [False, True, False]]
+
+
 def test_cell_grid_near_trajectory():
     conf = PrepareConfig()
     trajectory = np.column_stack([np.arange(0, 200.0), np.zeros(200)])

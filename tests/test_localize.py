@@ -5,6 +5,7 @@ import pytest
 
 from text2pos import cli
 from text2pos.errors import InputError
+from text2pos.inputs.features import file_digest
 from text2pos.language.reader import read_description
 from text2pos.localize import Localizer
 
@@ -207,3 +208,20 @@ def test_approximate_cell_search_agrees_with_exact():
     approximate.nprobe = 1
     _, one_list = approximate.search(queries, 10)
     assert np.mean([set(a) == set(b) for a, b in zip(top_exact, one_list)]) < 1.0
+
+
+def test_file_digest_follows_the_content_when_a_file_is_replaced(tmp_path):
+    import hashlib
+    import os
+
+    path = tmp_path / "coarse.pt"
+    path.write_bytes(b"first")
+    first = file_digest(path)
+    assert first == hashlib.blake2b(b"first", digest_size=16).hexdigest()
+    assert file_digest(path) == first
+    # replaced as our writers do (a new file renamed onto it), same size, same mtime
+    (tmp_path / "new").write_bytes(b"other")
+    stat = path.stat()
+    os.utime(tmp_path / "new", ns=(stat.st_atime_ns, stat.st_mtime_ns))
+    os.replace(tmp_path / "new", path)
+    assert file_digest(path) == hashlib.blake2b(b"other", digest_size=16).hexdigest()

@@ -83,7 +83,9 @@ def cell_boxes(trajectory_xy: np.ndarray, origin: np.ndarray, conf: PrepareConfi
 
 
 def in_box(xy: np.ndarray, box: np.ndarray) -> np.ndarray:
-    return (xy[:, 0] >= box[0]) & (xy[:, 0] < box[2]) & (xy[:, 1] >= box[1]) & (xy[:, 1] < box[3])
+    """True (...) where points ``xy`` (..., 2 or 3; x and y are read) lie in boxes ``box``
+    (..., 4) ``x0, y0, x1, y1``, half-open; the two broadcast."""
+    return ((xy[..., :2] >= box[..., :2]) & (xy[..., :2] < box[..., 2:])).all(-1)
 
 
 def instances_in_box(index: SceneIndex, box: np.ndarray, conf: PrepareConfig) -> list[int]:

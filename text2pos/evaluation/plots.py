@@ -148,6 +148,7 @@ def top3_figure(
         verdict = f"top-1 error {best[q]:.1f} m" if np.isfinite(best[q]) else "top-1 elsewhere"
         text_ax.text(0, 1, f"query {q} ({verdict})\n\n{hints}", va="top", fontsize=7)
         truth = predictions["truth_xy"][q]
+        truth_scene = db.cell_scene[predictions["truth_cell"][q]]
         for j in range(cols):
             ax = axes[row, j + 1]
             c = int(predictions["top_cells"][q, j])
@@ -162,8 +163,8 @@ def top3_figure(
                 pick = xy[:: max(1, len(xy) // 800)]
                 ax.scatter(*pick.T, s=0.3, color=CLASS_COLORS.get(obj["class_name"], "k"))
                 present.add(obj["class_name"])
-            holds = db.holds(np.array(c), db.cell_scene[predictions["truth_cell"][q]], truth)
-            if db.cell_scene[predictions["truth_cell"][q]] == s:
+            holds = db.holds(np.array(c), truth_scene, truth)
+            if truth_scene == s:
                 ax.plot(*truth, "*", color="gold", markersize=14, markeredgecolor="k")
             ax.plot(*predictions["fine_xy"][q, j], "x", color="k", markersize=10, mew=2)
             ax.set_xlim(box[0], box[2])

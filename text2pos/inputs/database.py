@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from text2pos.dataset.cells import in_box
 from text2pos.dataset.schema import Scene, read_splits
 from text2pos.errors import InputError
 from text2pos.inputs.features import scene_features
@@ -75,9 +76,7 @@ class CellDatabase:
         """True (...) where ``cells`` (...) hold world positions ``xy_w`` (..., 2) of scenes
         ``scene`` (...); a box is half-open, ``[x0, x1) x [y0, y1)``, as when the dataset
         assigns positions to cells."""
-        box = self.cell_box(cells)
-        inside = ((xy_w >= box[..., :2]) & (xy_w < box[..., 2:])).all(-1)
-        return inside & (self.cell_scene[cells] == scene)
+        return in_box(xy_w, self.cell_box(cells)) & (self.cell_scene[cells] == scene)
 
     def to_world(self, cells: np.ndarray, xy: np.ndarray) -> np.ndarray:
         """Cell-frame positions (..., 2) in ``cells`` (...) as world xy (..., 2)."""

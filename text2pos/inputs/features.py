@@ -6,6 +6,7 @@ it was made from and is rebuilt when that changes.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from pathlib import Path
 
@@ -22,6 +23,18 @@ from text2pos.models.ops import rotate_z
 
 
 def file_digest(path: Path) -> str:
+    """The file's content digest. Loading a Localizer asks for a checkpoint's several
+    times (its cell index, its calibration): a file unchanged since the last call (same
+    inode, size and modification time; our writers replace a file by renaming a new one
+    onto it, which gives it a new inode) is not read again."""
+    status = Path(path).stat()
+    return _content_digest(
+        str(Path(path).resolve()), status.st_ino, status.st_size, status.st_mtime_ns
+    )
+
+
+@functools.lru_cache(maxsize=256)
+def _content_digest(path: str, inode: int, size: int, mtime_ns: int) -> str:
     digest = hashlib.blake2b(digest_size=16)
     with open(path, "rb") as f:
         for chunk in iter(lambda: f.read(1 << 22), b""):

@@ -54,6 +54,8 @@ _COLOR_WORD = (
     + r")(?:ish)?(?:[\s-]+colou?red)?"
 )
 _MODIFIER = "|".join(re.escape(m) for m in MODIFIER_WORDS)
+# one colour or two ("grey-green", "grey green", "grey and white")
+_COLORS = rf"(?P<color1>{_COLOR_WORD})(?:(?:\s*-\s*|\s+|\s+and\s+)(?P<color2>{_COLOR_WORD}))?"
 _ADJECTIVE = "|".join(sorted(ADJECTIVES, key=len, reverse=True))
 # Words that end a noun phrase: between a colour and its class name there is none of them.
 _NOT_MODIFIER = (
@@ -74,16 +76,13 @@ _NOUN_PHRASE_START = re.compile(
 # lazily, so that a name that starts with such a word ("light pole", "small pole") wins.
 _MENTION = re.compile(
     rf"(?:\b(?P<modifier>{_MODIFIER})[\s-]+)??"
-    rf"(?:\b(?P<color1>{_COLOR_WORD})(?:(?:\s*-\s*|\s+|\s+and\s+)(?P<color2>{_COLOR_WORD}))?\s+"
+    rf"(?:\b{_COLORS}\s+"
     rf"(?:(?:(?!{_NOT_MODIFIER}\b)[a-z][a-z'-]*|{_QUANTITY})\s+){{0,2}}?)??"
     rf"(?:\b(?:{_ADJECTIVE})\s+){{0,2}}?"
     rf"\b(?P<name>{_CLASS})\b",
     re.IGNORECASE,
 )
-_COLOR_PHRASE = (
-    rf"(?:(?P<modifier>{_MODIFIER})[\s-]+)?(?P<color1>{_COLOR_WORD})"
-    rf"(?:(?:\s*-\s*|\s+)(?P<color2>{_COLOR_WORD}))?"
-)
+_COLOR_PHRASE = rf"(?:(?P<modifier>{_MODIFIER})[\s-]+)?{_COLORS}"
 # A colour said apart from its object: "a bus stop, a dark grey one", "bollards, both
 # green", "the sidewalk on the south side is dark grey".
 # (kind, pattern); kinds: "one" (of the singular object before it), "all" (of the object

@@ -120,6 +120,7 @@ class Calibration:
         fitted_for: dict[str, str] | None = None,
         metrics: dict | None = None,
         ranking: np.ndarray | None = None,
+        num_hints: tuple[int, int] | None = None,
     ) -> None:
         self.mean, self.scale = np.asarray(mean, np.float64), np.asarray(scale, np.float64)
         self.weights = {
@@ -130,6 +131,16 @@ class Calibration:
         self.fitted_for = dict(fitted_for or {})  # the checkpoints' digests
         self.metrics = dict(metrics or {})
         self.ranking = None if ranking is None else np.asarray(ranking, np.float64)
+        # the fewest and most hints of the descriptions it was fitted on (None: not known)
+        self.num_hints = None if num_hints is None else (int(num_hints[0]), int(num_hints[1]))
+
+    def extrapolates(self, num_hints: int) -> bool:
+        """Whether a description of ``num_hints`` hints lies outside the hint counts it was
+        fitted on, where its probabilities are not to be trusted (measured: README,
+        "Number of hints at inference")."""
+        return self.num_hints is not None and not (
+            self.num_hints[0] <= num_hints <= self.num_hints[1]
+        )
 
     def order(self, features: np.ndarray) -> np.ndarray:
         """The order (Q, K) of K answers, best first, from their features (Q, K, F) in the
@@ -197,7 +208,9 @@ class Calibration:
                     coef, intercept = model.coef_[0], float(model.intercept_[0])
                 weights.setdefault(distance, {})[group] = coef
                 bias.setdefault(distance, {})[group] = intercept
-        return cls(mean, scale, weights, bias, ranking=ranking)
+        counts = features[..., FEATURES.index("num_hints")]
+        fitted_on = (int(np.floor(counts.min())), int(np.ceil(counts.max())))
+        return cls(mean, scale, weights, bias, ranking=ranking, num_hints=fitted_on)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -214,6 +227,7 @@ class Calibration:
             "ranking": None
             if self.ranking is None
             else {"features": list(RANKING_FEATURES), "weights": self.ranking.tolist()},
+            "num_hints": None if self.num_hints is None else list(self.num_hints),
             "fitted_for": self.fitted_for,
             "metrics": self.metrics,
         }
@@ -254,10 +268,26 @@ class Calibration:
                 ranking = np.asarray(ranking["weights"], float)
                 if ranking.shape != (len(RANKING_FEATURES),) or not np.isfinite(ranking).all():
                     raise ValueError(f"expected {len(RANKING_FEATURES)} finite ranking weights")
+            num_hints = values.get("num_hints")  # files of before 2026-12-17 lack it
+            if num_hints is not None:
+                if (
+                    not isinstance(num_hints, list)
+                    or len(num_hints) != 2
+                    or not all(isinstance(n, int) for n in num_hints)
+                    or num_hints[0] > num_hints[1]
+                ):
+                    raise ValueError("num_hints must be [fewest, most], whole numbers")
         except (KeyError, TypeError, ValueError, AttributeError) as e:
             raise InputError(f"{source}: malformed calibration ({e})") from None
         return cls(
-            mean, scale, weights, bias, values.get("fitted_for"), values.get("metrics"), ranking
+            mean,
+            scale,
+            weights,
+            bias,
+            values.get("fitted_for"),
+            values.get("metrics"),
+            ranking,
+            None if num_hints is None else tuple(num_hints),
         )
 
 

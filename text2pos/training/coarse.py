@@ -112,8 +112,7 @@ def main(conf: CoarseConfig, data: Path, pointnet: Path, out: Path) -> Path:
     standardize_sentences(model.text, run)
     trained = distributed.wrap(model)
     optimizer = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=conf.lr)
-    steps_per_epoch = -(-train.num_descriptions // conf.batch_size) // run.world
-    schedule = learning_rate_schedule(optimizer, conf, steps_per_epoch)
+    schedule = learning_rate_schedule(optimizer, conf, run.steps_per_epoch)
     rotations = train.features.shape[0]
 
     def step(descriptions: np.ndarray) -> torch.Tensor:

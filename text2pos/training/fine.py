@@ -122,8 +122,7 @@ def main(conf: FineConfig, data: Path, pointnet: Path, out: Path) -> Path:
     standardize_sentences(model.text, run)
     trained = distributed.wrap(model)
     optimizer = torch.optim.Adam(model.parameters(), lr=conf.lr)
-    steps_per_epoch = -(-train.num_descriptions // conf.batch_size) // run.world
-    schedule = learning_rate_schedule(optimizer, conf, steps_per_epoch)
+    schedule = learning_rate_schedule(optimizer, conf, run.steps_per_epoch)
     rotations = train.features.shape[0]
 
     def epoch_batches(epoch: int) -> list[np.ndarray]:

@@ -35,6 +35,7 @@ class Run(NamedTuple):
     val: CellDatabase
     vocabulary: list[str]
     text: TextInputs
+    steps_per_epoch: int  # this rank's optimizer steps in an epoch of ``train``
 
 
 def seed_everything(seed: int, rank: int = 0) -> np.random.Generator:
@@ -71,7 +72,8 @@ def start_run(conf: Any, data: Path, pointnet: Path, out: Path) -> Run:
     distributed.barrier()
     if rank != 0:
         text.prepare(sentences)
-    return Run(rank, world, rng, train, val, vocabulary, text)
+    steps_per_epoch = -(-train.num_descriptions // conf.batch_size) // world
+    return Run(rank, world, rng, train, val, vocabulary, text, steps_per_epoch)
 
 
 def standardize_sentences(encoder: torch.nn.Module, run: Run) -> None:
