@@ -159,22 +159,30 @@ def test_a_calibration_of_format_1_keeps_the_coarse_order():
     np.testing.assert_array_equal(old.order(features)[7], np.arange(4))
 
 
-def test_a_calibration_knows_the_hint_counts_it_was_fitted_on():
+def test_a_calibration_says_where_it_was_not_fitted():
     rng = np.random.default_rng(6)
     features = rng.normal(size=(300, 4, len(FEATURES)))
     features[..., column("num_hints")] = rng.integers(2, 7, size=(300, 1))  # 2..6 hints
-    values = Calibration.fit(features, {"5": features[..., 0] > 0}).to_dict()
+    fitted = Calibration.fit(features, {"5": features[..., 0] > 0})
+    fitted.cell_spacing_m = 10.0
+    values = fitted.to_dict()
     assert values["num_hints"] == [2, 6]
     calibration = Calibration.from_dict(values)
-    assert [calibration.extrapolates(n) for n in (1, 2, 6, 7, 10)] == [
-        True,
-        False,
-        False,
-        True,
-        True,
+    assert calibration.cell_spacing_m == 10.0
+    hints_off = [bool(calibration.unfitted(n, 10.0)) for n in (1, 2, 6, 7, 10)]
+    assert hints_off == [True, False, False, True, True]
+    assert calibration.unfitted(10, 10.0) == [
+        "confidence fitted on descriptions of 2 to 6 hints, not 10: "
+        "the probabilities may be far off"
     ]
-    del values["num_hints"]  # a file of before it was recorded: nothing to warn about
-    assert not Calibration.from_dict(values).extrapolates(10)
+    spacing_off = [bool(calibration.unfitted(6, s)) for s in (3.0, 7.4, 8.0, 12.5, 13.0, np.nan)]
+    assert spacing_off == [True, True, False, False, True, False]
+    assert calibration.unfitted(6, 3.0) == [
+        "confidence fitted on cells 10 m apart, not 3 m: the probabilities may be far off"
+    ]
+    # a file of before these were recorded: nothing to warn about
+    del values["num_hints"], values["cell_spacing_m"]
+    assert Calibration.from_dict(values).unfitted(10, 3.0) == []
 
 
 @pytest.mark.parametrize(
@@ -193,6 +201,8 @@ def test_a_calibration_knows_the_hint_counts_it_was_fitted_on():
         (lambda d: d.update(num_hints=[6, 2]), "malformed.*num_hints"),
         (lambda d: d.update(num_hints=[2.5, 6]), "malformed.*num_hints"),
         (lambda d: d.update(num_hints=6), "malformed.*num_hints"),
+        (lambda d: d.update(cell_spacing_m=-10.0), "malformed.*cell_spacing_m"),
+        (lambda d: d.update(cell_spacing_m="10"), "malformed.*cell_spacing_m"),
     ],
 )
 def test_malformed_calibration_is_refused(change, message):
@@ -222,6 +232,8 @@ def test_calibrate_writes_plain_json_the_localizer_uses(tiny_data, tiny_calibrat
     assert values["metrics"]["answers"] > 0
     assert set(values["weights"]) == {"5", "10"}
     assert values["num_hints"] == [2, 6]  # min_hints 2 .. the template's 6
+    stride = json.loads((tiny_data / "config.json").read_text())["prepare"]["cell_stride_m"]
+    assert values["cell_spacing_m"] == pytest.approx(stride)  # the validation cells' grid
     localizer = Localizer.load(tiny_data, coarse, fine, split="test")
     assert localizer.calibration is not None  # found beside fine.pt
     one = localizer.localize("The pose is west of a gray pole.", k=1)

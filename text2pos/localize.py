@@ -206,6 +206,7 @@ class Localizer:
         calibration_problem: str | None = None,
     ) -> None:
         self.database, self.device = database, device
+        self.cell_spacing_m = database.cell_spacing_m()
         self.calibration = calibration
         # said with every answer: why a calibration beside the checkpoints is not used
         self.calibration_problem = calibration_problem
@@ -404,12 +405,7 @@ class Localizer:
         cells, scores, positions, features = self.ranked(cells, scores, positions, features)
         p_within = [None] * k
         if self.calibration is not None:
-            if self.calibration.extrapolates(len(hints)):
-                fewest, most = self.calibration.num_hints
-                warnings.append(
-                    f"confidence fitted on descriptions of {fewest} to {most} hints, not "
-                    f"{len(hints)}: the probabilities may be far off"
-                )
+            warnings += self.calibration.unfitted(len(hints), self.cell_spacing_m)
             probability = {d: p[0, :k] for d, p in self.calibration.probabilities(features).items()}
             p_within = [{d: float(p[r]) for d, p in probability.items()} for r in range(k)]
             farthest = max(probability, key=float)

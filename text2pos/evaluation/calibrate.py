@@ -72,6 +72,7 @@ def main(conf: CalibrateConfig, data: Path, coarse: Path, fine: Path | None, out
     within = {eps_key(d): error < d for d in conf.distances_m}
     calibration = Calibration.fit(x, within, conf.seed)
     calibration.fitted_for = checkpoint_digests(coarse, fine)
+    calibration.cell_spacing_m = localizer.cell_spacing_m
     coarse_order = within
     x, *labels = reordered(calibration.order(x), x, *within.values())
     within = dict(zip(within, labels))

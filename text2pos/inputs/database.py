@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from scipy.spatial import cKDTree
 
 from text2pos.dataset.cells import in_box
 from text2pos.dataset.schema import Scene, read_splits
@@ -62,6 +63,18 @@ class CellDatabase:
     @property
     def num_descriptions(self) -> int:
         return len(self.desc_cell)
+
+    def cell_spacing_m(self) -> float:
+        """The median distance from a cell's centre to the nearest other centre of its
+        scene: the stride of the grid the cells were laid on (nan without two cells in a
+        scene)."""
+        nearest = np.full(self.num_cells, np.nan)
+        for scene in np.unique(self.cell_scene):
+            rows = np.flatnonzero(self.cell_scene == scene)
+            if len(rows) > 1:
+                centres = self.cell_center_w[rows]
+                nearest[rows] = cKDTree(centres).query(centres, k=2)[0][:, 1]
+        return float(np.nanmedian(nearest)) if np.isfinite(nearest).any() else float("nan")
 
     def cell_corner(self, cells: np.ndarray) -> np.ndarray:
         """World xy (..., 2) of the low corner (x0, y0) of ``cells`` (...)."""

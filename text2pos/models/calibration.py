@@ -121,6 +121,7 @@ class Calibration:
         metrics: dict | None = None,
         ranking: np.ndarray | None = None,
         num_hints: tuple[int, int] | None = None,
+        cell_spacing_m: float | None = None,
     ) -> None:
         self.mean, self.scale = np.asarray(mean, np.float64), np.asarray(scale, np.float64)
         self.weights = {
@@ -133,14 +134,30 @@ class Calibration:
         self.ranking = None if ranking is None else np.asarray(ranking, np.float64)
         # the fewest and most hints of the descriptions it was fitted on (None: not known)
         self.num_hints = None if num_hints is None else (int(num_hints[0]), int(num_hints[1]))
+        # the spacing of the cells it was fitted on (``CellDatabase.cell_spacing_m``): the
+        # support features count neighbouring answers, which depends on it
+        self.cell_spacing_m = None if cell_spacing_m is None else float(cell_spacing_m)
 
-    def extrapolates(self, num_hints: int) -> bool:
-        """Whether a description of ``num_hints`` hints lies outside the hint counts it was
-        fitted on, where its probabilities are not to be trusted (measured: README,
-        "Number of hints at inference")."""
-        return self.num_hints is not None and not (
-            self.num_hints[0] <= num_hints <= self.num_hints[1]
-        )
+    def unfitted(self, num_hints: int, cell_spacing_m: float) -> list[str]:
+        """Why the probabilities for a description of ``num_hints`` hints, answered in cells
+        ``cell_spacing_m`` apart, are not to be trusted: a hint count or a cell spacing
+        (more than a quarter off) unlike those it was fitted on (measured: README, "Number
+        of hints at inference" and "Cell stride at inference"). Empty when they are."""
+        reasons = []
+        if self.num_hints is not None and not self.num_hints[0] <= num_hints <= self.num_hints[1]:
+            fewest, most = self.num_hints
+            reasons.append(
+                f"confidence fitted on descriptions of {fewest} to {most} hints, not "
+                f"{num_hints}: the probabilities may be far off"
+            )
+        fitted = self.cell_spacing_m
+        if fitted is not None and np.isfinite(cell_spacing_m):
+            if abs(cell_spacing_m / fitted - 1.0) > 0.25:
+                reasons.append(
+                    f"confidence fitted on cells {fitted:g} m apart, not {cell_spacing_m:g} m: "
+                    "the probabilities may be far off"
+                )
+        return reasons
 
     def order(self, features: np.ndarray) -> np.ndarray:
         """The order (Q, K) of K answers, best first, from their features (Q, K, F) in the
@@ -228,6 +245,7 @@ class Calibration:
             if self.ranking is None
             else {"features": list(RANKING_FEATURES), "weights": self.ranking.tolist()},
             "num_hints": None if self.num_hints is None else list(self.num_hints),
+            "cell_spacing_m": self.cell_spacing_m,
             "fitted_for": self.fitted_for,
             "metrics": self.metrics,
         }
@@ -277,6 +295,11 @@ class Calibration:
                     or num_hints[0] > num_hints[1]
                 ):
                     raise ValueError("num_hints must be [fewest, most], whole numbers")
+            spacing = values.get("cell_spacing_m")  # likewise
+            if spacing is not None and not (
+                isinstance(spacing, (int, float)) and np.isfinite(spacing) and spacing > 0
+            ):
+                raise ValueError("cell_spacing_m must be a positive number")
         except (KeyError, TypeError, ValueError, AttributeError) as e:
             raise InputError(f"{source}: malformed calibration ({e})") from None
         return cls(
@@ -288,6 +311,7 @@ class Calibration:
             values.get("metrics"),
             ranking,
             None if num_hints is None else tuple(num_hints),
+            spacing,
         )
 
 
