@@ -1,4 +1,6 @@
+import hashlib
 import json
+import os
 
 import numpy as np
 import pytest
@@ -211,9 +213,6 @@ def test_approximate_cell_search_agrees_with_exact():
 
 
 def test_file_digest_follows_the_content_when_a_file_is_replaced(tmp_path):
-    import hashlib
-    import os
-
     path = tmp_path / "coarse.pt"
     path.write_bytes(b"first")
     first = file_digest(path)
