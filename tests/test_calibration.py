@@ -308,10 +308,12 @@ def test_evaluate_reports_calibration(tiny_data, tiny_calibrated, tmp_path):
         evaluate.main(conf, tiny_data, coarse, fine, "test", tmp_path).read_text()
     )
     table = summaries["calibration"]
-    assert set(table) == {"fine", "fine_free"}
+    assert set(table) == {"fine", "fine_free", "fine_free_omitted"}
     # the ranked answers and, beside them, the same positions in the coarse order
     recall = summaries["recall"]
-    assert {"fine_coarse_order", "fine_free_coarse_order"} <= set(recall)
+    assert {"fine_coarse_order", "fine_free_coarse_order", "fine_free_omitted_coarse_order"} <= set(
+        recall
+    )
     top = {k: max(by_eps.values()) for k, by_eps in recall["fine"].items()}
     assert top["10"] == max(recall["fine_coarse_order"]["10"].values())  # the same top-10
     for variant in table.values():

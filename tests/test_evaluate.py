@@ -136,8 +136,9 @@ def test_ablation_curves_draw_each_ablation(tmp_path):
 
 
 def test_free_phrasing_rows_and_reader_accuracy(evaluation, tiny_data, tiny_models, tmp_path):
-    """``phrasing="free"``: the template rows as before, the held-out rewrites beside them,
-    and the reader's accuracy per hint."""
+    """``phrasing="free"``: the template rows as before, beside them the held-out rewrites
+    with every colour said and with some left out, the reader's accuracy per hint on each,
+    and their recall over the template's."""
     from text2pos.evaluation import evaluate
 
     coarse, fine = tiny_models
@@ -145,24 +146,41 @@ def test_free_phrasing_rows_and_reader_accuracy(evaluation, tiny_data, tiny_mode
     out = evaluate.main(conf, tiny_data, coarse, fine, "test", tmp_path / "free")
     summaries = json.loads(out.read_text())
     template = json.loads((evaluation / "summaries.json").read_text())
-    assert summaries["recall"]["fine"] == template["recall"]["fine"]  # unchanged
-    assert {"coarse_free", "fine_free", "fine_free_as_written"} <= set(summaries["recall"])
-    reader = summaries["reader"]
-    assert reader["hints"] == 6 * summaries["num_queries"]
-    accuracy = reader["hint_accuracy"]
-    assert accuracy["all"] <= min(accuracy["class"], accuracy["color"], accuracy["relation"])
-    assert accuracy["class"] > 0.9  # the held-out names are mostly everyday words it knows
-    assert (
-        "Held-out phrasing (`*_free` rows, with 15% of the colours left out)"
-        in (tmp_path / "free" / "report.md").read_text()
-    )
-    # every colour said: the reader gets more colours to read, and the template rows stay
+    recall = summaries["recall"]
+    assert recall["fine"] == template["recall"]["fine"]  # unchanged
+    rows = {"coarse_free", "fine_free", "fine_free_as_written"}
+    assert rows | {row.replace("free", "free_omitted") for row in rows} <= set(recall)
+    # every colour said, a perfect reader gives the template's hints: the same answers
+    assert recall["fine_free_as_written"] == recall["fine"]
+    assert recall["fine_free_omitted_as_written"] != recall["fine"]
+    readers = summaries["reader"]
+    assert [(name, r["colours_left_out"]) for name, r in readers.items()] == [
+        ("free", 0.0),
+        ("free_omitted", 0.15),
+    ]
+    for reader in readers.values():
+        assert reader["hints"] == 6 * summaries["num_queries"]
+        accuracy = reader["hint_accuracy"]
+        assert accuracy["all"] <= min(accuracy["class"], accuracy["color"], accuracy["relation"])
+        assert accuracy["class"] > 0.9  # the held-out names are mostly everyday words it knows
+    ratio = summaries["free_to_template"]
+    assert set(ratio) == {"fine_free", "fine_free_omitted"}
+    for name, by_k in ratio.items():
+        for k, by_eps in by_k.items():
+            for eps, value in by_eps.items():
+                reference = recall["fine"][k][eps]
+                expected = recall[name][k][eps] / reference if reference else None
+                assert value == pytest.approx(expected)
+    report = (tmp_path / "free" / "report.md").read_text()
+    assert "- `*_free_omitted` (15% of the colours left out): the reader got" in report
+    assert "| variant (ratio within 5 m/10 m/15 m) |" in report
+    # no colour left out: one rewriting, drawn as the first one was
     conf = config.replace(conf, free_omit_color=0.0)
     said = json.loads(
         evaluate.main(conf, tiny_data, coarse, fine, "test", tmp_path / "all").read_text()
     )
-    assert said["reader"]["colours_left_out"] == 0.0
-    assert said["recall"]["fine"] == template["recall"]["fine"]
-    assert said["recall"]["fine_free"] != summaries["recall"]["fine_free"]
+    assert list(said["reader"]) == ["free"]
+    assert not any("omitted" in row for row in said["recall"])
+    assert said["recall"]["fine_free"] == recall["fine_free"]
     with pytest.raises(config.ConfigError, match="phrasing"):
         config.EvaluateConfig(phrasing="poetry")

@@ -431,7 +431,8 @@ class EvaluateConfig:
     fine_thresholds_m: tuple[float, ...] = (2.0, 5.0, 10.0)  # the fine-stage ablation
     ablations: bool = False  # oracle and random variants, fine-stage ablation
     phrasing: str = "template"  # template | free (also every description held-out rewritten)
-    # the share of colours the held-out rewriting leaves out (phrasing.HELD_OUT_OMIT_COLOR)
+    # free: the share of colours the second held-out rewriting leaves out (the first says
+    # every colour; phrasing.HELD_OUT_OMIT_COLOR; 0: no second rewriting)
     free_omit_color: float = 0.15
     num_hints: int = 0  # > 0: only the first num_hints hints of each description (0: all)
     num_examples: int = 3  # successes and as many failures in the top-3 figure

@@ -13,10 +13,13 @@ Variants (recall at top-k within eps metres):
   their score and the fine matcher's matches), and then ``fine_coarse_order``: the same
   positions in the coarse order.
 - with ``phrasing="free"`` also ``coarse_free`` and ``fine_free``: every description
-  rewritten in a person's words by the held-out generator (``language.phrasing``, seeded)
-  and read back by the reader, and ``fine_free_as_written``: the hints as the generator
-  wrote them, in the template's words (what a perfect reader would give); the summary then
-  holds the reader's accuracy per hint.
+  rewritten in a person's words by the held-out generator (``language.phrasing``, seeded,
+  every colour said) and read back by the reader, and ``fine_free_as_written``: the hints
+  as the generator wrote them, in the template's words (what a perfect reader would give);
+  then the same rows for the same rewriting with a share of its colours left out, as
+  people leave some out (``*_free_omitted``; ``free_omit_color``, 0: none). The summary
+  then holds the reader's accuracy per hint for each, and each ``fine_*`` row's recall over
+  the template's in every cell (``free_to_template``).
 - with ``ablations``: ``coarse_oracle`` (the ground-truth cell ranked first, then the
   model's ranking), ``fine_oracle`` (in each retrieved cell the point nearest the truth:
   what ground-truth matches and offsets give, the truth itself in a cell that holds it),
@@ -176,6 +179,18 @@ def free_phrasing(
     )
 
 
+def recall_ratio(recall: dict, reference: dict) -> dict:
+    """``recall`` over ``reference`` in every cell (top-k, threshold) of their tables
+    (None where the reference is 0)."""
+    return {
+        k: {
+            eps: value / reference[k][eps] if reference[k][eps] > 0 else None
+            for eps, value in by_eps.items()
+        }
+        for k, by_eps in recall.items()
+    }
+
+
 def ablations(
     localizer: Localizer, predictions: dict[str, np.ndarray], conf: EvaluateConfig
 ) -> tuple[dict[str, np.ndarray], dict]:
@@ -286,24 +301,33 @@ def main(
         extra_errors.update(more)
     out.mkdir(parents=True, exist_ok=True)
     arrays = {**predictions, **{f"{k}_error_m": v for k, v in extra_errors.items()}}
-    reader = None
     calibrated = {"fine": predictions}
+    readers, free_rows = {}, {}
     if conf.phrasing == "free":
-        free_hints, written, reader = free_phrasing(
-            held_out_phrasings(localizer.database, conf.seed, conf.free_omit_color)
-        )
-        free = predict(localizer, conf, free_hints)
-        perfect = predict(localizer, conf, written)
-        free_errors = {
-            "coarse_free": free["coarse_error_m"],
-            "fine_free": free["fine_error_m"],
-            "fine_free_as_written": perfect["fine_error_m"],
-        }
-        if ranked:
-            free_errors["fine_free_coarse_order"] = free["fine_coarse_order_error_m"]
-        extra_errors = {**free_errors, **extra_errors}
-        calibrated["fine_free"] = free
-        arrays.update({f"{name}_error_m": e for name, e in free_errors.items()})
+        # The same rewriting twice: every colour said (the other words alone), then with
+        # a share of the colours left out (the words and less information); the seed
+        # draws the same frames and names for both.
+        shares = {"free": 0.0}
+        if conf.free_omit_color > 0:
+            shares["free_omitted"] = conf.free_omit_color
+        for name, share in shares.items():
+            free_hints, written, reader = free_phrasing(
+                held_out_phrasings(localizer.database, conf.seed, share)
+            )
+            readers[name] = {**reader, "colours_left_out": share}
+            free = predict(localizer, conf, free_hints)
+            perfect = predict(localizer, conf, written)
+            free_errors = {
+                f"coarse_{name}": free["coarse_error_m"],
+                f"fine_{name}": free["fine_error_m"],
+                f"fine_{name}_as_written": perfect["fine_error_m"],
+            }
+            if ranked:
+                free_errors[f"fine_{name}_coarse_order"] = free["fine_coarse_order_error_m"]
+            free_rows.update(free_errors)
+            calibrated[f"fine_{name}"] = free
+        arrays.update({f"{key}_error_m": e for key, e in free_rows.items()})
+    extra_errors = {**free_rows, **extra_errors}
     save_npz(out / "predictions.npz", **arrays)
     recall = {
         "coarse": recall_at(predictions["coarse_error_m"], conf.top_k, conf.thresholds_m),
@@ -319,8 +343,11 @@ def main(
         "coarse": str(coarse),
         "fine": None if fine is None else str(fine),
     }
-    if reader is not None:
-        summaries["reader"] = {**reader, "colours_left_out": conf.free_omit_color}
+    if readers:
+        summaries["reader"] = readers
+        summaries["free_to_template"] = {
+            f"fine_{name}": recall_ratio(recall[f"fine_{name}"], recall["fine"]) for name in readers
+        }
     if fine_ablation is not None:
         summaries["fine_stage"] = fine_ablation
     if localizer.calibration is not None:

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 
-def _cell(values: dict[str, float]) -> str:
-    return "/".join(f"{v:.2f}" for v in values.values())
+def _cell(values: dict[str, float | None]) -> str:
+    return "/".join("-" if v is None else f"{v:.2f}" for v in values.values())
 
 
 def recall_table(recall: dict[str, dict[str, dict[str, float]]]) -> str:
@@ -27,17 +27,26 @@ def markdown_report(summaries: dict) -> str:
         f"queries, {summaries['num_cells']} cells\n",
         recall_table(summaries["recall"]),
     ]
-    reader = summaries.get("reader")
-    if reader:
+    readers = summaries.get("reader", {})
+    if readers:
+        parts.append(
+            "\nHeld-out phrasing, read by the reader: `*_free` rows every colour said, "
+            "`*_free_omitted` rows the same text with a share of the colours left out; "
+            "`*_as_written`: the hints as the generator wrote them (a perfect reader)."
+        )
+    for name, reader in readers.items():
         a = reader["hint_accuracy"]
         parts.append(
-            f"\nHeld-out phrasing (`*_free` rows, with {reader['colours_left_out']:.0%} of the "
-            f"colours left out): the reader got {a['all']:.2f} of "
-            f"{reader['hints']} hints fully right (class {a['class']:.2f}, colour "
-            f"{a['color']:.2f}, relation {a['relation']:.2f}); "
-            f"{reader['refused_descriptions']} descriptions refused. `fine_free_as_written`: "
-            "the hints as the generator wrote them (a perfect reader)."
+            f"- `*_{name}` ({reader['colours_left_out']:.0%} of the colours left out): the "
+            f"reader got {a['all']:.2f} of {reader['hints']} hints fully right (class "
+            f"{a['class']:.2f}, colour {a['color']:.2f}, relation {a['relation']:.2f}); "
+            f"{reader['refused_descriptions']} descriptions refused."
         )
+    ratios = summaries.get("free_to_template")
+    if ratios:
+        parts += ["\n## Free text against the template (free recall / template recall)\n"]
+        table = recall_table(ratios).splitlines()
+        parts += [table[0].replace("recall within", "ratio within"), *table[1:]]
     calibration = summaries.get("calibration")
     if calibration:
         parts += [
