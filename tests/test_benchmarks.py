@@ -3,6 +3,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
@@ -71,3 +72,26 @@ def test_hand_written_test_positions_are_not_in_dev(monkeypatch):
         for name in ("handwritten_full_dev.jsonl", "handwritten_full_test.jsonl")
     )
     assert not dev & test
+
+
+def test_hint_parts_leave_out_what_they_name(monkeypatch):
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    from hint_parts import canonical, variants
+
+    truth = [[("pole", "gray", "west"), ("lamp", "black", "on-top"), ("road", "gray", "north")]]
+    truth = truth * 400
+    v = variants(truth, 0.15, seed=0)
+    assert v["all hints"] == truth
+    assert v["the first without its colour"][0] == [("pole", None, "west"), *truth[0][1:]]
+    assert v["the first without its direction"][0][0] == ("pole", "gray", None)
+    assert v["the first left out"][0] == truth[0][1:]
+    assert v["the last left out"][0] == truth[0][:-1]
+    said = [c is not None for h in v["15% of the colours left out"] for _, c, _ in h]
+    assert 0.8 < np.mean(said) < 0.9
+    assert all(c is None for h in v["every colour left out"] for _, c, _ in h)
+    assert all(r is None for h in v["every direction left out"] for _, _, r in h)
+    assert canonical(v["the first without its colour"][0])[:2] == [
+        "The pose is west of a pole.",
+        "The pose is on-top of a black lamp.",
+    ]
+    assert canonical([("pole", "gray", None)]) == ["The pose is near a gray pole."]
