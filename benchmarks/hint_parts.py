@@ -21,14 +21,9 @@ from common import machine, write_results
 
 from text2pos.config import EvaluateConfig
 from text2pos.evaluation.evaluate import described_hints, predict
-from text2pos.language.phrasing import HELD_OUT_OMIT_COLOR, Described
-from text2pos.language.reader import Hint
+from text2pos.language.phrasing import HELD_OUT_OMIT_COLOR, Described, canonical
 from text2pos.localize import Localizer
 from text2pos.metrics import recall_at
-
-
-def canonical(hints: list[Described]) -> list[str]:
-    return [Hint(0, 0, "", name, color, relation).canonical() for name, color, relation in hints]
 
 
 def variants(truth: list[list[Described]], share: float, seed: int) -> dict[str, list]:

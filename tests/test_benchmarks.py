@@ -76,7 +76,9 @@ def test_hand_written_test_positions_are_not_in_dev(monkeypatch):
 
 def test_hint_parts_leave_out_what_they_name(monkeypatch):
     monkeypatch.syspath_prepend(str(BENCHMARKS))
-    from hint_parts import canonical, variants
+    from hint_parts import variants
+
+    from text2pos.language.phrasing import canonical
 
     truth = [[("pole", "gray", "west"), ("lamp", "black", "on-top"), ("road", "gray", "north")]]
     truth = truth * 400

@@ -48,10 +48,11 @@ from text2pos.language.phrasing import (
     HELD_OUT_OMIT_COLOR,
     Described,
     Phrased,
+    canonical,
     held_out,
     reader_accuracy,
 )
-from text2pos.language.reader import Hint, read_description
+from text2pos.language.reader import read_description
 from text2pos.localize import Localizer
 from text2pos.metrics import eps_key, errors_m, match_precision_recall, recall_at, reliability
 from text2pos.models.calibration import FEATURES, Calibration
@@ -153,10 +154,7 @@ def free_phrasing(
     reader would give), and the reader's accuracy per hint (class, colour, relation, all
     three) against the hints as written (a colour left out is right when none is read)."""
     out: list[list[str] | None] = []
-    written = [
-        [Hint(0, 0, "", c, color, relation).canonical() for c, color, relation in p.written]
-        for p in phrasings
-    ]
+    written = [canonical(p.written) for p in phrasings]
     right = {"class": 0, "color": 0, "relation": 0, "all": 0, "hints": 0}
     refused = 0
     for phrased in phrasings:

@@ -26,7 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from text2pos.language.reader import Reading
+from text2pos.language.reader import Hint, Reading
 
 Described = tuple[str, str | None, str]  # class, colour or None, relation of the position
 
@@ -43,6 +43,11 @@ class Phrased(NamedTuple):
     @property
     def written(self) -> list[Described]:
         return [h for sentence in self.hints for h in sentence]
+
+
+def canonical(hints: list[Described]) -> list[str]:
+    """Hints in the template's words, as the reader hands them to the models."""
+    return [Hint(0, 0, "", name, color, relation).canonical() for name, color, relation in hints]
 
 
 OPPOSITE = {"north": "south", "south": "north", "east": "west", "west": "east"}
