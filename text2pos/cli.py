@@ -342,7 +342,9 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["template", "free"],
         default="template",
         help="free: also every description rewritten in everyday words by the held-out "
-        "generator and read back (the *_free rows), with the reader's accuracy",
+        "generator and read back, every colour said (the *_free rows) and with "
+        "free_omit_color of them left out (*_free_omitted), with the reader's accuracy "
+        "and the free rows' recall over the template's",
     )
     p.add_argument("--seed", type=int, help="seed of the random variants and figure picks")
     _calibration_argument(p)
