@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import datetime
 import os
 import platform
@@ -37,3 +38,15 @@ def write_results(results: dict, path: Path) -> Path:
     write_json(path, results, sort_keys=False)
     print(f"wrote {path}")
     return path
+
+
+def models_parser(doc: str) -> argparse.ArgumentParser:
+    """The arguments of a benchmark of trained models: ``--data``, ``--coarse``, ``--fine``;
+    ``doc`` (the script's docstring) is its ``--help``."""
+    parser = argparse.ArgumentParser(
+        description=doc, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--data", required=True)
+    parser.add_argument("--coarse", required=True)
+    parser.add_argument("--fine", required=True)
+    return parser

@@ -26,12 +26,11 @@ dataset's template description of the position.
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
 import numpy as np
-from common import machine, write_results
+from common import machine, models_parser, write_results
 
 from text2pos.dataset.schema import Scene
 from text2pos.errors import InputError
@@ -85,12 +84,7 @@ def errors(localizer: Localizer, items: list[dict], texts: list[list[str] | None
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("--data", required=True)
-    parser.add_argument("--coarse", required=True)
-    parser.add_argument("--fine", required=True)
+    parser = models_parser(__doc__)
     parser.add_argument("--file", default=str(HERE / "data" / "handwritten_full_test.jsonl"))
     parser.add_argument("--out", default="benchmarks/results/handwritten.json")
     args = parser.parse_args()

@@ -13,11 +13,10 @@ direction, or left out; the last hint left out; a seeded share of every colour l
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import numpy as np
-from common import machine, write_results
+from common import machine, models_parser, write_results
 
 from text2pos.config import EvaluateConfig
 from text2pos.evaluation.evaluate import described_hints, predict
@@ -43,12 +42,7 @@ def variants(truth: list[list[Described]], share: float, seed: int) -> dict[str,
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("--data", required=True)
-    parser.add_argument("--coarse", required=True)
-    parser.add_argument("--fine", required=True)
+    parser = models_parser(__doc__)
     parser.add_argument("--split", default="test")
     parser.add_argument("--share", type=float, default=HELD_OUT_OMIT_COLOR)
     parser.add_argument("--seed", type=int, default=0)

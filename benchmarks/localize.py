@@ -27,14 +27,13 @@ the exact top-10.
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
-from common import machine, percentiles, write_results
+from common import machine, models_parser, percentiles, write_results
 
 from text2pos.inputs.database import cell_batch, to_device
 from text2pos.language.phrasing import held_out
@@ -131,12 +130,7 @@ def scale(localizer: Localizer, sizes: list[int], nprobes: list[int], texts: lis
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("--data", required=True)
-    parser.add_argument("--coarse", required=True)
-    parser.add_argument("--fine", required=True)
+    parser = models_parser(__doc__)
     parser.add_argument("--pointnet", help="PointNet++ checkpoint (default: the coarse run's)")
     parser.add_argument("--min-cells", type=int, default=17000)
     parser.add_argument("--queries", type=int, default=300)

@@ -11,7 +11,6 @@ second and p50/p99 latency. Every answer must be a 200.
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import json
 import socket
@@ -22,7 +21,7 @@ from pathlib import Path
 
 import httpx
 import numpy as np
-from common import machine, percentiles, write_results
+from common import machine, models_parser, percentiles, write_results
 
 
 def free_port() -> int:
@@ -68,12 +67,7 @@ async def load(url: str, texts: list[str], clients: int, requests: int, seconds:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("--data", required=True)
-    parser.add_argument("--coarse", required=True)
-    parser.add_argument("--fine", required=True)
+    parser = models_parser(__doc__)
     parser.add_argument("--clients", type=int, nargs="*", default=[1, 8, 32])
     parser.add_argument("--requests", type=int, default=200)
     parser.add_argument("--seconds", type=float, default=60.0)
