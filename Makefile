@@ -1,21 +1,29 @@
-# The two set-up commands of the README. Both create .venv and install into it; the demo
-# needs only the package, the tests add the dev tools.
+# The set-up commands of the README. Both create .venv and install into it from the lock
+# files under requirements/ (exact versions and hashes); the demo needs only the package,
+# the tests add the dev tools. `make lock` rewrites the lock files from pyproject.toml.
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= demo_out
+# --no-build-isolation: the build backend (setuptools) comes from the lock too
+PIP_LOCKED = $(BIN)/pip install -q --require-hashes --no-deps
+LOCK_FLAGS = -q --strip-extras --generate-hashes --allow-unsafe --all-build-deps \
+	--no-emit-index-url --no-emit-find-links
 
-.PHONY: install demo test lint
+.PHONY: install demo test lint lock
 
-$(BIN)/text2pos: pyproject.toml
+$(BIN)/text2pos: pyproject.toml requirements/base.txt
 	$(PY) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
-	# torch is pinned in pyproject (torch==2.13.0) so that pip takes the CPU build on this disk.
-	$(BIN)/pip install -q -e .
+	# --no-compile: the demo imports a small part of what it installs; Python compiles that
+	# part when it first imports it (a minute less of install on 2 cores)
+	$(PIP_LOCKED) --no-compile -r requirements/base.txt
+	$(BIN)/pip install -q --no-deps --no-build-isolation -e .
 	touch $(BIN)/text2pos
 
-$(VENV)/.dev: $(BIN)/text2pos
-	$(BIN)/pip install -q -e ".[dev]"
+$(VENV)/.dev: $(BIN)/text2pos requirements/dev.txt
+	$(PIP_LOCKED) -r requirements/dev.txt
+	# the tests start many processes: compile once what the demo's install left uncompiled
+	$(BIN)/python -m compileall -q -j 0 $(VENV)/lib > /dev/null
 	touch $(VENV)/.dev
 
 install: $(BIN)/text2pos
@@ -32,3 +40,8 @@ test: $(VENV)/.dev
 lint: $(VENV)/.dev
 	$(BIN)/ruff check --fix .
 	$(BIN)/ruff format .
+
+# The dev lock first; the base lock takes its versions, so that both agree.
+lock: $(VENV)/.dev
+	$(BIN)/pip-compile $(LOCK_FLAGS) --extra dev -o requirements/dev.txt pyproject.toml
+	$(BIN)/pip-compile $(LOCK_FLAGS) -c requirements/dev.txt -o requirements/base.txt pyproject.toml

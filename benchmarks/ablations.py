@@ -1,4 +1,4 @@
-"""The paper's inference-time ablations on our data: the number of hints per description and
+"""The paper's inference-time ablations on a text2pos city: the number of hints per description and
 the stride of the cell database.
 
     python benchmarks/ablations.py --city CITY --coarse RUN/coarse.pt --fine RUN/fine.pt

@@ -6,6 +6,8 @@ import argparse
 import datetime
 import os
 import platform
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,15 +16,41 @@ import torch
 from text2pos.io import write_json
 
 
+def commit() -> str:
+    """The checkout's commit, with ``+changes`` when tracked files differ from it."""
+    root = Path(__file__).resolve().parents[1]
+
+    def git(*args: str) -> str:
+        run = subprocess.run(["git", *args], cwd=root, capture_output=True, text=True)
+        return run.stdout.strip() if run.returncode == 0 else ""
+
+    head = git("rev-parse", "--short", "HEAD") or "unknown"
+    return head + ("+changes" if git("status", "--porcelain", "--untracked-files=no") else "")
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return ""
+
+
 def machine(device: str = "cpu") -> dict:
-    """Where a figure was measured: date, device, processor, cores and torch threads."""
+    """Where a figure was measured: the command, date, commit, device, processor, cores,
+    torch threads and CPU kernels."""
     return {
+        "command": "python " + " ".join(["benchmarks/" + Path(sys.argv[0]).name, *sys.argv[1:]]),
         "date": datetime.date.today().isoformat(),
+        "commit": commit(),
         "device": device,
-        "machine": platform.processor() or platform.machine(),
+        "machine": _cpu_model() or platform.processor() or platform.machine(),
         "cores": os.cpu_count(),
         "threads": torch.get_num_threads(),
         "torch": torch.__version__,
+        "cpu_kernels": torch.backends.cpu.get_cpu_capability(),
     }
 
 

@@ -1,4 +1,4 @@
-"""Cell-database build: ours against the paper's per-cell DBSCAN, on the same cells.
+"""Cell-database build: text2pos against the paper's per-cell DBSCAN, on the same cells.
 
     python benchmarks/prepare.py [--city DIR] [--scene NAME] [--strides 10 3]
                                  [--reference-cells 300] [--out benchmarks/results/prepare.json]

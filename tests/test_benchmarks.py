@@ -17,7 +17,9 @@ def test_benchmark_scripts_start(script):
         [sys.executable, str(script), "--help"], capture_output=True, text=True, timeout=120
     )
     assert result.returncode == 0, result.stderr
-    assert "usage:" in result.stdout and "--out" in result.stdout
+    assert "usage:" in result.stdout
+    # every benchmark writes JSON somewhere; the renderer writes the docs in place
+    assert "--out" in result.stdout or script.name == "render_docs.py"
 
 
 def test_results_are_written_whole(tmp_path, monkeypatch):

@@ -218,7 +218,7 @@ def test_file_digest_follows_the_content_when_a_file_is_replaced(tmp_path):
     first = file_digest(path)
     assert first == hashlib.blake2b(b"first", digest_size=16).hexdigest()
     assert file_digest(path) == first
-    # replaced as our writers do (a new file renamed onto it), same size, same mtime
+    # replaced as the writers of text2pos.io do (a new file renamed onto it), same size, same mtime
     (tmp_path / "new").write_bytes(b"other")
     stat = path.stat()
     os.utime(tmp_path / "new", ns=(stat.st_atime_ns, stat.st_mtime_ns))

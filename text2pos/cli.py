@@ -221,7 +221,7 @@ def _demo(args: argparse.Namespace) -> None:
     from text2pos import demo
 
     _check_device(args.device)
-    demo.main(Path(args.out), workers=args.workers, device=args.device or "cpu")
+    demo.main(Path(args.out), workers=args.workers, device=args.device or "cpu", seed=args.seed)
 
 
 def _pipeline_arguments(p: argparse.ArgumentParser, fine_help: str) -> None:
@@ -401,6 +401,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="demo_out", help="output folder")
     p.add_argument("--workers", type=int, default=2, help="parallel processes")
     p.add_argument("--device", choices=["cpu", "cuda"], help="default cpu")
+    p.add_argument(
+        "--seed", type=int, default=0, help="seed of every training stage (the city stays)"
+    )
     p.set_defaults(func=_demo)
     return parser
 

@@ -111,7 +111,8 @@ class SynthConfig:
     num_val: int = 1
     num_test: int = 1
     # Driven trajectory length per district. The small city's training district is twice
-    # as long as its others: data is what the models lack most there (README, "Set up").
+    # as long as its others: data is what the demo's models lack most (measured with the
+    # demo's schedule on 2026-12-15: twice the training data doubled the test recall).
     train_length_m: float = 1400.0
     val_length_m: float = 600.0
     test_length_m: float = 600.0
@@ -323,14 +324,13 @@ class CoarseConfig:
 
 COARSE_PRESETS: dict[str, CoarseConfig] = {
     "paper": CoarseConfig(),
-    # Chosen on the full synthetic city's validation split (README, "Choosing best"):
-    # symmetric InfoNCE with a learned temperature from 0.2 (floor 0.05) beat the ranking
-    # loss, the MiniLM text head, the transformer cell encoder and hard negatives; hints
-    # with their colour or direction left out now and then (as people leave them out) beat
-    # the template alone on template and free text both (README, "Descriptions in
-    # people's words"); a warm-up epoch and a cosine decay beat the constant rate (seed 0)
-    # and take a seed that learned slowly at the constant rate as fast as seed 0 (README,
-    # "Models and training").
+    # Chosen on the full synthetic city's validation split (docs/training.md, "Why the
+    # presets are as they are"): symmetric InfoNCE with a learned temperature from 0.2
+    # (floor 0.05) beat the ranking loss, the MiniLM text head, the transformer cell
+    # encoder and hard negatives; hints with their colour or direction left out now and
+    # then (as people leave them out) beat the template alone on template and free text
+    # both; a warm-up epoch and a cosine decay beat the constant rate and take a seed that
+    # learned slowly at the constant rate as fast as the others.
     "best": CoarseConfig(
         model=CoarseModelConfig(loss="infonce", initial_temperature=0.2, temperature_floor=0.05),
         omit_color=0.2,
@@ -387,9 +387,9 @@ class FineConfig:
 FINE_PRESETS: dict[str, FineConfig] = {
     "paper": FineConfig(),
     # The matching-free regressor lost to the paper's matcher on the full city's
-    # validation split (README, "Choosing best"); hints with their colour or direction left
-    # out as in the coarse preset; 10 epochs, as epochs 11 and 12 gained nothing on
-    # validation and the cosine schedule lost (README, "Models and training").
+    # validation split (docs/training.md, "Why the presets are as they are"); hints with
+    # their colour or direction left out as in the coarse preset; 10 epochs, as epochs 11
+    # and 12 gained nothing on validation and the cosine schedule lost.
     "best": FineConfig(epochs=10, omit_color=0.2, omit_relation=0.1),
 }
 

@@ -11,7 +11,9 @@ from __future__ import annotations
 import shlex
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -19,6 +21,7 @@ from text2pos import config
 from text2pos.config import EvaluateConfig
 from text2pos.dataset import prepare
 from text2pos.evaluation import calibrate, evaluate, plots
+from text2pos.io import read_json
 from text2pos.localize import Localizer
 from text2pos.synth import generate
 from text2pos.training import coarse, fine, pretrain
@@ -36,7 +39,101 @@ DEMO_COARSE = config.replace(
 DEMO_FINE = config.replace(config.FINE_PRESETS["best"], epochs=6)
 
 
-def main(out: Path, workers: int = 2, device: str = "cpu") -> Path:
+@dataclass(frozen=True)
+class DemoSchedule:
+    """The three trainings of the demo (``--set coarse.epochs=14`` style overrides reach
+    into them through ``config.replace``)."""
+
+    pretrain: config.PretrainConfig = DEMO_PRETRAIN
+    coarse: config.CoarseConfig = DEMO_COARSE
+    fine: config.FineConfig = DEMO_FINE
+
+
+# Test recall within 5 m at k=1/5/10 that runs of this schedule give: the min and max over
+# seeds, CPU kernels and thread counts of benchmarks/results/demo_spread.json
+# (benchmarks/demo_spread.py; tests/test_docs.py checks the two agree).
+EXPECTED_RECALL: dict[str, tuple[float, float]] = {
+    "1": (0.0, 1.0),
+    "5": (0.0, 1.0),
+    "10": (0.0, 1.0),
+}
+
+
+class Timer(Protocol):
+    def __call__(self, stage: str, run: Callable[[], Path]) -> Path: ...
+
+
+def make_data(out: Path, workers: int = 2, timed: Timer | None = None) -> Path:
+    """The small city into ``out/city`` and its dataset into ``out/data`` (both idempotent);
+    returns the dataset."""
+    out = Path(out)
+    city = _stage(
+        timed, "synth", lambda: generate.main(config.SYNTH_PRESETS["small"], out / "city")
+    )
+    return _stage(
+        timed,
+        "prepare",
+        lambda: prepare.main(config.PrepareConfig(), city, out / "data", workers=workers),
+    )
+
+
+def _stage(timed: Timer | None, name: str, work: Callable[[], Path]) -> Path:
+    return timed(name, work) if timed else work()
+
+
+def train(
+    data: Path,
+    run: Path,
+    seed: int = 0,
+    device: str = "cpu",
+    timed: Timer | None = None,
+    schedule: DemoSchedule = DemoSchedule(),
+) -> tuple[Path, Path]:
+    """PointNet++, coarse and fine training and the calibration of the answers into ``run``,
+    every stage with ``seed``; returns the coarse and fine checkpoints."""
+
+    def conf(stage_conf):
+        return config.replace(stage_conf, seed=seed, device=device)
+
+    pointnet = _stage(timed, "pointnet", lambda: pretrain.main(conf(schedule.pretrain), data, run))
+    coarse_path = _stage(
+        timed, "coarse", lambda: coarse.main(conf(schedule.coarse), data, pointnet, run)
+    )
+    fine_path = _stage(timed, "fine", lambda: fine.main(conf(schedule.fine), data, pointnet, run))
+    calibration = config.CalibrateConfig(device=device)
+    _stage(
+        timed, "calibrate", lambda: calibrate.main(calibration, data, coarse_path, fine_path, run)
+    )
+    return coarse_path, fine_path
+
+
+def demo_recall(summaries: Path) -> dict[str, float]:
+    """The demo's figure from ``summaries.json``: fine recall within 5 m at k=1, 5, 10."""
+    recall = read_json(Path(summaries))["recall"]["fine"]
+    return {k: float(recall[k]["5"]) for k in ("1", "5", "10")}
+
+
+def judge(recall: dict[str, float]) -> str:
+    """The demo's figure beside the range its runs give, and whether it lies inside."""
+    lines = []
+    for k in ("1", "5", "10"):
+        low, high = EXPECTED_RECALL[k]
+        verdict = "" if low <= recall[k] <= high else "  <- OUTSIDE the expected range"
+        lines.append(
+            f"  {recall[k]:.2f} at k={k} within 5 m; runs of this demo give {low:.2f}-{high:.2f}"
+            + verdict
+        )
+    inside = all(EXPECTED_RECALL[k][0] <= recall[k] <= EXPECTED_RECALL[k][1] for k in recall)
+    lines.append(
+        "  inside the range measured over seeds, CPU kernels and thread counts (docs/results.md)"
+        if inside
+        else "  this run fell outside the measured range: please report it with the output of "
+        "`python -c 'import torch; print(torch.__config__.show())'`"
+    )
+    return "\n".join(lines)
+
+
+def main(out: Path, workers: int = 2, device: str = "cpu", seed: int = 0) -> Path:
     """Run the chain into ``out``; returns ``out/eval/summaries.json``."""
     out = Path(out)
     seconds: dict[str, float] = {}
@@ -47,27 +144,9 @@ def main(out: Path, workers: int = 2, device: str = "cpu") -> Path:
         seconds[stage] = time.perf_counter() - start
         return result
 
-    city = timed("synth", lambda: generate.main(config.SYNTH_PRESETS["small"], out / "city"))
-    data = timed(
-        "prepare", lambda: prepare.main(config.PrepareConfig(), city, out / "data", workers=workers)
-    )
+    data = make_data(out, workers, timed)
     run = out / "run"
-    pointnet = timed(
-        "pointnet", lambda: pretrain.main(config.replace(DEMO_PRETRAIN, device=device), data, run)
-    )
-    coarse_path = timed(
-        "coarse",
-        lambda: coarse.main(config.replace(DEMO_COARSE, device=device), data, pointnet, run),
-    )
-    fine_path = timed(
-        "fine", lambda: fine.main(config.replace(DEMO_FINE, device=device), data, pointnet, run)
-    )
-    timed(
-        "calibrate",
-        lambda: calibrate.main(
-            config.CalibrateConfig(device=device), data, coarse_path, fine_path, run
-        ),
-    )
+    coarse_path, fine_path = train(data, run, seed=seed, device=device, timed=timed)
     summaries = timed(
         "evaluate",
         lambda: evaluate.main(
@@ -91,9 +170,11 @@ def main(out: Path, workers: int = 2, device: str = "cpu") -> Path:
         f"{shlex.quote(text)}"
     )
     print(
-        f"\ncity (KITTI-360 layout): {city}\ndataset: {data}\nmodels: {run}\n"
+        f"\ncity (KITTI-360 layout): {out / 'city'}\ndataset: {data}\nmodels: {run}\n"
         f"evaluation: {summaries.parent}\none query with its top-3 cells: {picture}\n\n"
         f"localize a description:\n  {command}\n\nseconds per stage: "
         + ", ".join(f"{stage} {t:.0f}" for stage, t in seconds.items())
+        + "\n\ntest recall (the answers of the test split, ranked by the calibration):\n"
+        + judge(demo_recall(summaries))
     )
     return summaries

@@ -1,7 +1,7 @@
 """The KITTI-360 labels used by KITTI360Pose, and the colour names of hints.
 
 Ids are KITTI-360's official label ids (``kitti360scripts.helpers.labels``); only the
-ones KITTI360Pose uses are listed, so that we need not depend on that package.
+ones KITTI360Pose uses are listed, so that text2pos need not depend on that package.
 """
 
 from __future__ import annotations

@@ -164,10 +164,10 @@ def cell_search_index(
     """A faiss inner-product index over unit cell embeddings (N, D): exact (``IndexFlatIP``)
     up to ``approximate_above`` cells; above, an inverted file (``IndexIVFFlat``, about
     4 sqrt(N) lists found by k-means on a seeded sample, ``nprobe`` of them searched per
-    query; chosen by ``benchmarks/localize.py --cells``, README "Localization")."""
+    query; chosen by ``benchmarks/localize.py --cells``, docs/localization.md)."""
     # faiss is imported after torch on purpose: torch loads its OpenMP runtime globally
     # and faiss then shares it. Imported first, faiss keeps its own runtime, whose
-    # spinning threads fight torch's for the cores (README, "Localization").
+    # spinning threads fight torch's for the cores (docs/localization.md).
     import faiss
 
     embeddings = np.ascontiguousarray(embeddings, dtype=np.float32)

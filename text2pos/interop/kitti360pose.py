@@ -2,7 +2,7 @@
 
 Those are ``cells/<scene>.pkl`` (a list of ``Cell``) and ``poses/<scene>.pkl`` (a list of
 ``Pose``, one per description), pickles of classes of the module
-``datapreparation.kitti360pose.imports``. ``export`` writes such files from our dataset;
+``datapreparation.kitti360pose.imports``. ``export`` writes such files from a text2pos dataset;
 ``import_`` reads them with an unpickler that admits exactly those classes and numpy
 arrays: plain ``pickle.load`` would run whatever code a file asks for.
 """
@@ -220,7 +220,7 @@ def _class_name(index) -> str:
 
 
 def _scene_from_pickles(cells_in: list, poses_in: list, path: Path):
-    """Convert unpickled KITTI360Pose cells and poses into our arrays."""
+    """Convert unpickled KITTI360Pose cells and poses into the arrays of text2pos' dataset."""
     xyz, rgb, counts, classes, instances = [], [], [], [], []
     boxes, cell_ids, sources = [], [], []
     object_of: dict[tuple[str, int], int] = {}

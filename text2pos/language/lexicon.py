@@ -1,7 +1,7 @@
 """The words people use for the 21 object classes and for colours.
 
 Class names map to KITTI360Pose's class names (``labels.CLASS_NAMES``); colour words map to
-the 8 colour names of the hints (``labels.COLOR_NAMES``), our own names directly and every
+the 8 colour names of the hints (``labels.COLOR_NAMES``), its own names directly and every
 other colour word through its RGB value and the nearest colour centre.
 """
 
@@ -211,7 +211,7 @@ ADJECTIVES: frozenset[str] = frozenset(
     "main nearby closest nearest other second first".split()
 )
 
-# RGB (0-255) of everyday colour words; our own 8 names stand for their centres.
+# RGB (0-255) of everyday colour words; the dataset's 8 names stand for their centres.
 _OWN = {name: tuple(rgb) for name, rgb in zip(COLOR_NAMES, COLOR_CENTERS_RGB.tolist())}
 COLOR_RGB: dict[str, tuple[float, float, float]] = {
     **{name: _OWN[name] for name in COLOR_NAMES},
@@ -237,7 +237,7 @@ COLOR_RGB: dict[str, tuple[float, float, float]] = {
     "charcoal": (54, 56, 58),
     "anthracite": (60, 62, 64),
 }
-# Modifier + one of our names: the name the modifier means on our palette.
+# Modifier + one of the 8 names: the name the modifier means on that palette.
 _SHADES = {
     ("light", "gray"): "bright-gray",
     ("dark", "gray"): "dark-gray",

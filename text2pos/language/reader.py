@@ -455,8 +455,7 @@ def _read_sentence(
     """The hints and skipped words of one sentence (spans within it); ``before``: the
     relation of the last hint of the sentences before it, if any (what "behind it" refers
     to at a sentence's start). Cached: descriptions repeat sentences ("I'm on the
-    pavement.", every template hint), and reading one is the reader's whole cost (README,
-    "Localization")."""
+    pavement.", every template hint), and reading one is the reader's whole cost."""
     p = _parse(sentence)
     hints: list[Hint] = []
     kinds: list[str | None] = []  # the kind of cue each hint took

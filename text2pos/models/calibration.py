@@ -6,7 +6,7 @@ inference, never the truth. The ranking re-orders the top ``CONTEXT`` cells by a
 logistic model of P(within the nearest distance) on the cell score and the fine matcher's
 share of matched hints and their confidence: a cell whose objects the matcher finds all the
 hints in is more often the right one than a slightly better-scored cell where it finds few
-(measured: README, "Which answer comes first"). Then a logistic model per distance, on:
+(docs/evaluation.md). Then a logistic model per distance, on:
 - the answer's cell score, its gap to the best and to the next answer's score, the gap
   between the two best scores, the scores' spread, the answer's rank;
 - how many of the other answers among the first ``CONTEXT`` lie within 5 m and 10 m of it
@@ -96,7 +96,7 @@ def reordered(order: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:
 
 def _expanded(features: np.ndarray) -> np.ndarray:
     """The features and their squares: a logistic model on both fits the curved relation
-    of score and support to the outcome (measured: README, "Which answer comes first")."""
+    of score and support to the outcome (docs/evaluation.md)."""
     return np.concatenate([features, features**2], axis=-1)
 
 
@@ -141,8 +141,8 @@ class Calibration:
     def unfitted(self, num_hints: int, cell_spacing_m: float) -> list[str]:
         """Why the probabilities for a description of ``num_hints`` hints, answered in cells
         ``cell_spacing_m`` apart, are not to be trusted: a hint count or a cell spacing
-        (more than a quarter off) unlike those it was fitted on (measured: README, "Number
-        of hints at inference" and "Cell stride at inference"). Empty when they are."""
+        (more than a quarter off) unlike those it was fitted on (docs/evaluation.md,
+        "Where the calibration holds"). Empty when they are."""
         reasons = []
         if self.num_hints is not None and not self.num_hints[0] <= num_hints <= self.num_hints[1]:
             fewest, most = self.num_hints

@@ -107,7 +107,7 @@ def create_app(localizer: Localizer, data: Path, max_points: int = 60_000) -> Fa
     """The app over a loaded localizer and its dataset folder (for the map points)."""
     # The localization thread uses one intra-op torch thread (thread-local): with torch's
     # OpenMP pool, multi-threaded ops called from a thread other than the one that made the
-    # pool ran several times slower (README, "Localization"), and the other core serves HTTP.
+    # pool ran several times slower (docs/localization.md), and the other core serves HTTP.
     worker = ThreadPoolExecutor(
         1, thread_name_prefix="text2pos-localize", initializer=torch.set_num_threads, initargs=(1,)
     )

@@ -1,0 +1,174 @@
+"""The spread of the demo's test recall over seeds, CPU kernels and thread counts: the
+range that ``text2pos demo`` prints beside its figure (``demo.EXPECTED_RECALL``).
+
+The small city and its dataset are made once (they do not depend on the seed); each run
+then trains PointNet++, coarse and fine models with one seed, calibrates and evaluates on
+the test split, in a process of its own with ``ATEN_CPU_CAPABILITY`` (the CPU kernels of
+another machine: ``default`` is plain C++, ``avx2``, ``avx512`` where the CPU has it) and
+the thread count set. Runs that use 1 thread go side by side, as many as there are cores;
+their recall does not depend on the load, only their seconds do. A run whose result is
+there already is not run again, so a cut-off sweep resumes where it stopped.
+
+    python benchmarks/demo_spread.py --out /tmp/demo_spread
+    python benchmarks/demo_spread.py --out /tmp/cosine --set coarse.schedule=cosine \\
+        --set coarse.warmup_epochs=1 --name cosine
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from common import machine, write_results
+
+from text2pos import config, demo
+from text2pos.config import EvaluateConfig
+from text2pos.evaluation import evaluate
+
+RESULTS = Path(__file__).parent / "results" / "demo_spread.json"
+
+
+def one_run(data: Path, run: Path, seed: int, threads: int, overrides: list[str]) -> dict:
+    """Train, calibrate and evaluate one seed in this process; writes ``run/result.json``."""
+    torch.set_num_threads(threads)
+    schedule = config.replace(demo.DemoSchedule(), **config.parse_overrides(overrides))
+    seconds: dict[str, float] = {}
+
+    def timed(stage: str, work):
+        start = time.perf_counter()
+        result = work()
+        seconds[stage] = round(time.perf_counter() - start, 1)
+        return result
+
+    coarse_path, fine_path = demo.train(data, run, seed=seed, timed=timed, schedule=schedule)
+    summaries = timed(
+        "evaluate",
+        lambda: evaluate.main(EvaluateConfig(), data, coarse_path, fine_path, "test", run / "eval"),
+    )
+    result = {
+        "seed": seed,
+        "kernel": os.environ.get("ATEN_CPU_CAPABILITY", "native"),
+        "kernel_used": torch.backends.cpu.get_cpu_capability(),
+        "threads": torch.get_num_threads(),
+        "recall_within_5m": demo.demo_recall(summaries),
+        "seconds": seconds,
+    }
+    write_results(result, run / "result.json")
+    return result
+
+
+def sweep(
+    out: Path,
+    seeds: list[int],
+    kernels: list[str],
+    threads: list[int],
+    overrides: list[str],
+    cores: int,
+) -> list[dict]:
+    """Every (seed, kernel, threads) run, side by side where the cores allow."""
+    data = demo.make_data(out)
+    jobs = []
+    for seed, kernel, n in itertools.product(seeds, kernels, threads):
+        run = out / f"seed{seed}_{kernel}_t{n}"
+        if not (run / "result.json").exists():
+            jobs.append((seed, kernel, n, run))
+    running: list[tuple[subprocess.Popen, int]] = []
+    # the 2-thread runs first: alone on the machine, their seconds are the demo's
+    jobs.sort(key=lambda job: -job[2])
+    while jobs or running:
+        busy = sum(n for _, n in running)
+        if jobs and busy + jobs[0][2] <= cores and (not running or jobs[0][2] == 1):
+            seed, kernel, n, run = jobs.pop(0)
+            run.mkdir(parents=True, exist_ok=True)
+            env = {
+                **os.environ,
+                "ATEN_CPU_CAPABILITY": kernel,
+                "OMP_NUM_THREADS": str(n),
+                "MKL_NUM_THREADS": str(n),
+                "NUMBA_NUM_THREADS": str(n),
+            }
+            command = [sys.executable, __file__, "--one", "--data", str(data), "--run", str(run)]
+            command += ["--seed", str(seed), "--threads", str(n)]
+            command += [f"--set={item}" for item in overrides]
+            log = open(run / "log.txt", "w")
+            running.append((subprocess.Popen(command, env=env, stdout=log, stderr=log), n))
+            print(f"started seed {seed}, kernel {kernel}, {n} thread(s): {run}", flush=True)
+            continue
+        time.sleep(2)
+        for process, n in list(running):
+            if process.poll() is not None:
+                running.remove((process, n))
+                if process.returncode:
+                    raise SystemExit(f"a run failed (exit {process.returncode}); see its log.txt")
+    runs = []
+    for seed, kernel, n in itertools.product(seeds, kernels, threads):
+        runs.append(json.loads((out / f"seed{seed}_{kernel}_t{n}" / "result.json").read_text()))
+    return runs
+
+
+def summarize(runs: list[dict]) -> dict:
+    """Mean, min and max of the recall at each k, over all runs."""
+    summary = {}
+    for k in ("1", "5", "10"):
+        values = np.array([r["recall_within_5m"][k] for r in runs])
+        summary[k] = {
+            "mean": round(float(values.mean()), 4),
+            "min": round(float(values.min()), 4),
+            "max": round(float(values.max()), 4),
+        }
+    return summary
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--out", default="/tmp/text2pos_demo_spread", help="work folder")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    parser.add_argument("--kernels", nargs="+", default=["default", "avx2"])
+    parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--cores", type=int, default=os.cpu_count(), help="threads at once")
+    parser.add_argument("--set", action="append", default=[], help="schedule override")
+    parser.add_argument(
+        "--name", help="write OUT/NAME.json instead of benchmarks/results/demo_spread.json"
+    )
+    parser.add_argument("--one", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--data", help=argparse.SUPPRESS)
+    parser.add_argument("--run", help=argparse.SUPPRESS)
+    parser.add_argument("--seed", type=int, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.one:
+        one_run(Path(args.data), Path(args.run), args.seed, args.threads[0], args.set)
+        return
+    if args.set and not args.name:
+        parser.error("--set changes the schedule: give --name, so the demo's results stay")
+    out = Path(args.out)
+    runs = sweep(out, args.seeds, args.kernels, args.threads, args.set, args.cores)
+    schedule = config.replace(demo.DemoSchedule(), **config.parse_overrides(args.set))
+    results = {
+        **machine(),
+        "schedule": config.to_dict(schedule),
+        "runs": runs,
+        "recall_within_5m": summarize(runs),
+    }
+    print("| seed | kernel | threads | recall k=1/5/10 within 5 m | train+evaluate s |")
+    print("|---|---|---|---|---|")
+    for r in runs:
+        recall = "/".join(f"{r['recall_within_5m'][k]:.2f}" for k in ("1", "5", "10"))
+        total = sum(r["seconds"].values())
+        print(f"| {r['seed']} | {r['kernel']} | {r['threads']} | {recall} | {total:.0f} |")
+    for k, s in results["recall_within_5m"].items():
+        print(f"k={k}: mean {s['mean']:.3f}, min {s['min']:.3f}, max {s['max']:.3f}")
+    write_results(results, out / f"{args.name}.json" if args.name else RESULTS)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,79 @@
+"""The figures of the `full` synthetic city: both presets over two seeds, trained,
+calibrated and evaluated on the test split with the held-out free text and the ablations;
+writes ``benchmarks/results/full_city.json``, from which ``render_docs.py`` renders the
+README's and docs/results.md's tables.
+
+Each stage skips finished work, so a cut-off run resumes. On 2 CPU cores a preset and seed
+takes about 45 minutes (PointNet++ once per seed, then coarse, fine, calibrate, evaluate).
+
+    python benchmarks/full_city.py --out /tmp/full_city
+    python benchmarks/full_city.py --out /tmp/full_city --presets best --seeds 0
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from common import machine, write_results
+
+from text2pos import config
+from text2pos.dataset import prepare
+from text2pos.evaluation import calibrate, evaluate
+from text2pos.io import read_json
+from text2pos.synth import generate
+from text2pos.training import coarse, fine, pretrain
+
+RESULTS = Path(__file__).parent / "results" / "full_city.json"
+
+
+def run_one(data: Path, run: Path, preset: str, seed: int) -> dict:
+    """Train ``preset`` with ``seed`` into ``run``, calibrate, evaluate; the recall table."""
+    pointnet = pretrain.main(
+        config.replace(config.PRETRAIN_PRESETS["paper"], epochs=4, seed=seed), data, run
+    )
+    coarse_path = coarse.main(
+        config.replace(config.COARSE_PRESETS[preset], seed=seed), data, pointnet, run
+    )
+    fine_path = fine.main(
+        config.replace(config.FINE_PRESETS[preset], seed=seed), data, pointnet, run
+    )
+    calibrate.main(config.CalibrateConfig(), data, coarse_path, fine_path, run)
+    conf = config.replace(config.EvaluateConfig(), ablations=True, phrasing="free")
+    summaries = evaluate.main(conf, data, coarse_path, fine_path, "test", run / "eval")
+    return read_json(summaries)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--out", required=True, help="work folder (city, dataset, runs)")
+    parser.add_argument("--presets", nargs="+", default=["best", "paper"])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+    out = Path(args.out)
+    city = generate.main(config.SYNTH_PRESETS["full"], out / "city")
+    data = prepare.main(config.PrepareConfig(), city, out / "data", workers=args.workers)
+    runs, summaries = {}, {}
+    for preset in args.presets:
+        for seed in args.seeds:
+            summary = run_one(data, out / f"{preset}_seed{seed}", preset, seed)
+            runs[f"{preset} seed {seed}"] = summary["recall"]
+            summaries[f"{preset} seed {seed}"] = summary
+    first = next(iter(summaries.values()))
+    results = {
+        **machine(),
+        "city": "full synthetic city, seed 0 (text2pos synth --preset full)",
+        "split": "test",
+        "num_queries": first["num_queries"],
+        "num_cells": first["num_cells"],
+        "runs": runs,
+        "free_to_template": {run: s["free_to_template"] for run, s in summaries.items()},
+    }
+    write_results(results, RESULTS)
+
+
+if __name__ == "__main__":
+    main()

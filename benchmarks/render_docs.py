@@ -1,0 +1,254 @@
+"""Render the figure tables of README.md and docs/*.md from the JSON under
+benchmarks/results/, so that no figure in them is typed by hand.
+
+A rendered table sits between two markers in the markdown:
+
+    <!-- table NAME: rendered from benchmarks/results/FILE.json by benchmarks/render_docs.py -->
+    ...
+    <!-- end table NAME -->
+
+and everything between them is replaced by ``TABLES[NAME]`` rendered from its JSON, with a
+line naming the command, date, commit and machine that made the figures.
+``tests/test_docs.py`` fails when a file differs from its rendering.
+
+    python benchmarks/render_docs.py           # rewrite the tables in place
+    python benchmarks/render_docs.py --check   # list the tables that differ; exit 1 if any
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+DOCUMENTS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+BLOCK = re.compile(
+    r"(<!-- table (?P<name>[\w-]+): rendered from [^>]*-->\n)"
+    r"(?P<body>.*?)"
+    r"(<!-- end table (?P=name) -->)",
+    re.S,
+)
+KS = ("1", "5", "10")
+
+
+def load(name: str) -> dict:
+    return json.loads((RESULTS / name).read_text())
+
+
+def source(results: dict) -> str:
+    """The line under a table: what made its figures, when, at which commit, where."""
+    line = (
+        f"Measured {results['date']} at commit {results['commit']} on {results['machine']} "
+        f"with `{results['command']}`"
+    )
+    if results.get("transcribed"):
+        line += f"; transcribed {results['transcribed']}"
+    return f"<sub>{line}.</sub>"
+
+
+def recall_cells(recall: dict) -> list[str]:
+    """k=1, 5, 10, each as recall within 5/10/15 m."""
+    return ["/".join(f"{recall[k][e]:.2f}" for e in ("5", "10", "15")) for k in KS]
+
+
+def table(header: list[str], rows: list[list[str]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return lines + ["| " + " | ".join(row) + " |" for row in rows]
+
+
+def reach() -> list[str]:
+    """README: the current models on the full city beside the published figures."""
+    full, published = load("full_city.json"), load("published.json")
+    rows = []
+    for run, label in [
+        ("best seed 0", "text2pos `best`, seed 0"),
+        ("best seed 1", "text2pos `best`, seed 1"),
+        ("paper seed 0", "text2pos `paper` (the paper's method), seed 0"),
+        ("paper seed 1", "text2pos `paper` (the paper's method), seed 1"),
+    ]:
+        order = "fine" if run.startswith("best") else "fine_coarse_order"
+        rows.append([label, "synthetic `full` city, test", *recall_cells(full["runs"][run][order])])
+    for method in ("Text2Pos (CVPR 2022)", "Text2Loc (CVPR 2024)", "MNCL (AAAI 2025)"):
+        rows.append(
+            [method, "KITTI360Pose test (real)", *recall_cells(published["methods"][method])]
+        )
+    header = ["method", "data", "k=1", "k=5", "k=10"]
+    return [
+        *table(header, rows),
+        "",
+        "Localization recall: the share of descriptions whose best answer among the top k "
+        "lies within 5/10/15 m of the truth. `paper` rows rank the cells by their score "
+        "alone, as the paper does; `best` re-ranks them by its calibration "
+        "([docs/results.md](docs/results.md)). The synthetic city is easier than "
+        "KITTI-360, so the two halves of this table do not compare one to one.",
+        "",
+        source(full) + " " + f"<sub>Published figures: {published['source']}.</sub>",
+    ]
+
+
+def full_city() -> list[str]:
+    """docs/results.md: every evaluated variant of the full city's test split."""
+    full = load("full_city.json")
+    names = {
+        "fine": "the pipeline, answers ranked by the calibration",
+        "fine_coarse_order": "the pipeline, answers in the order of the cell scores",
+        "coarse": "retrieval alone (the centre of each retrieved cell)",
+        "coarse_oracle": "the ground-truth cell ranked first",
+    }
+    rows = []
+    for run, variants in full["runs"].items():
+        for variant, label in names.items():
+            if variant in variants and len(variants[variant]) == len(KS):
+                rows.append([run, label, *recall_cells(variants[variant])])
+    header = ["models", "answers", "k=1 within 5/10/15 m", "k=5", "k=10"]
+    note = f"{full['num_queries']} test descriptions, {full['num_cells']} test cells."
+    return [*table(header, rows), "", note, "", source(full)]
+
+
+def free_text() -> list[str]:
+    """docs/results.md: held-out free text against the template, with the ratio."""
+    full = load("full_city.json")
+    labels = {
+        "fine": "template",
+        "fine_free": "held-out free text, every colour said",
+        "fine_free_omitted": "held-out free text, 15 % of the colours left out",
+    }
+    rows = []
+    for run, variants in full["runs"].items():
+        if "fine_free" not in variants:
+            continue
+        for variant, label in labels.items():
+            rows.append([run, label, *recall_cells(variants[variant])])
+            if variant != "fine":
+                ratio = full["free_to_template"][run][variant]
+                rows.append(["", "its recall / the template's", *recall_cells(ratio)])
+    header = ["models", "text", "k=1 within 5/10/15 m", "k=5", "k=10"]
+    return [*table(header, rows), "", source(full)]
+
+
+def handwritten() -> list[str]:
+    """docs/results.md: the hand-written test set, read and as annotated."""
+    hw = load("handwritten_full.json")
+    reader = hw["reader"]
+    rows = [[text, *recall_cells(recall)] for text, recall in hw["recall"].items()]
+    header = [f"text ({hw['descriptions']} test positions)", "k=1 within 5/10/15 m", "k=5", "k=10"]
+    reading = (
+        f"The reader at the first reading of this set: {reader['fully_right']:.3f} of its "
+        f"{reader['hints']} hints fully right (class {reader['class']:.3f}, colour "
+        f"{reader['color']:.3f}, relation {reader['relation']:.3f}); {reader['refused']} "
+        "descriptions refused."
+    )
+    return [*table(header, rows), "", reading, "", source(hw)]
+
+
+def latency() -> list[str]:
+    """docs/results.md: time of one query."""
+    loc = load("localize_full_city.json")
+    rows = []
+    for row in loc["rows"]:
+        batch = row["batch_queries_per_s"]
+        rows.append(
+            [
+                row["stage"],
+                row["database"],
+                f"{row['p50_ms']:.1f} ms",
+                f"{row['p99_ms']:.1f} ms",
+                f"{batch:,}".replace(",", " ") + " queries/s" if batch else "",
+            ]
+        )
+    header = ["stage", "database", "single query p50", "p99", "batches of 256"]
+    return [*table(header, rows), "", source(loc)]
+
+
+def demo_spread() -> list[str]:
+    """docs/results.md: every run of the demo's schedule, and their spread."""
+    spread = load("demo_spread.json")
+    rows = []
+    for run in spread["runs"]:
+        recall = "/".join(f"{run['recall_within_5m'][k]:.2f}" for k in KS)
+        seconds = sum(run["seconds"].values())
+        rows.append(
+            [str(run["seed"]), run["kernel"], str(run["threads"]), recall, f"{seconds:.0f}"]
+        )
+    header = ["seed", "CPU kernels", "threads", "recall k=1/5/10 within 5 m", "seconds"]
+    return [*table(header, rows), "", *demo_range_lines(spread), "", source(spread)]
+
+
+def demo_range_lines(spread: dict) -> list[str]:
+    summary = spread["recall_within_5m"]
+    rows = [
+        [f"k={k}", f"{s['mean']:.3f}", f"{s['min']:.3f}", f"{s['max']:.3f}"]
+        for k, s in summary.items()
+    ]
+    return table(["test recall within 5 m", "mean", "min", "max"], rows)
+
+
+def demo_range() -> list[str]:
+    """README: what the demo's runs give."""
+    spread = load("demo_spread.json")
+    runs = spread["runs"]
+    seeds = sorted({r["seed"] for r in runs})
+    kernels = sorted({r["kernel"] for r in runs})
+    threads = sorted({r["threads"] for r in runs})
+    return [
+        *demo_range_lines(spread),
+        "",
+        f"<sub>{len(runs)} runs: seeds {', '.join(map(str, seeds))}; CPU kernels "
+        f"{', '.join(kernels)}; {' and '.join(map(str, threads))} threads "
+        "([docs/results.md](docs/results.md)).</sub> " + source(spread),
+    ]
+
+
+TABLES: dict[str, Callable[[], list[str]]] = {
+    "reach": reach,
+    "full-city": full_city,
+    "free-text": free_text,
+    "handwritten": handwritten,
+    "latency": latency,
+    "demo-spread": demo_spread,
+    "demo-range": demo_range,
+}
+
+
+def render(text: str) -> str:
+    """``text`` with every table block rendered anew."""
+
+    def one(match: re.Match) -> str:
+        name = match["name"]
+        if name not in TABLES:
+            raise SystemExit(f"unknown table {name!r}; known: {', '.join(TABLES)}")
+        return match.group(1) + "\n".join(TABLES[name]()) + "\n" + match.group(4)
+
+    return BLOCK.sub(one, text)
+
+
+def differing(paths: list[Path] = DOCUMENTS) -> list[str]:
+    """The files whose tables differ from their rendering."""
+    return [str(p.relative_to(ROOT)) for p in paths if render(p.read_text()) != p.read_text()]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--check", action="store_true", help="only list the files that differ")
+    args = parser.parse_args()
+    if args.check:
+        stale = differing()
+        for name in stale:
+            print(f"{name}: its tables differ from benchmarks/results/ (run {__file__})")
+        sys.exit(1 if stale else 0)
+    for path in DOCUMENTS:
+        text = path.read_text()
+        if render(text) != text:
+            path.write_text(render(text))
+            print(f"rendered {path.relative_to(ROOT)}")
+
+
+if __name__ == "__main__":
+    main()
