@@ -7,7 +7,9 @@ the test split, in a process of its own with ``ATEN_CPU_CAPABILITY`` (the CPU ke
 another machine: ``default`` is plain C++, ``avx2``, ``avx512`` where the CPU has it) and
 the thread count set. Runs that use 1 thread go side by side, as many as there are cores;
 their recall does not depend on the load, only their seconds do. A run whose result is
-there already is not run again, so a cut-off sweep resumes where it stopped.
+there already is not run again, so a cut-off sweep resumes where it stopped, and the
+results are of every run in ``--out``: sweeps of other combinations into the same folder
+add to one table (use one folder per schedule).
 
     python benchmarks/demo_spread.py --out /tmp/demo_spread
     python benchmarks/demo_spread.py --out /tmp/cosine --set coarse.schedule=cosine \\
@@ -30,8 +32,6 @@ import torch
 from common import machine, write_results
 
 from text2pos import config, demo
-from text2pos.config import EvaluateConfig
-from text2pos.evaluation import evaluate
 
 RESULTS = Path(__file__).parent / "results" / "demo_spread.json"
 
@@ -50,8 +50,7 @@ def one_run(data: Path, run: Path, seed: int, threads: int, overrides: list[str]
 
     coarse_path, fine_path = demo.train(data, run, seed=seed, timed=timed, schedule=schedule)
     summaries = timed(
-        "evaluate",
-        lambda: evaluate.main(EvaluateConfig(), data, coarse_path, fine_path, "test", run / "eval"),
+        "evaluate", lambda: demo.evaluate_test(data, coarse_path, fine_path, run / "eval")
     )
     result = {
         "seed": seed,
@@ -72,8 +71,8 @@ def sweep(
     threads: list[int],
     overrides: list[str],
     cores: int,
-) -> list[dict]:
-    """Every (seed, kernel, threads) run, side by side where the cores allow."""
+) -> None:
+    """Every (seed, kernel, threads) run not yet done, side by side where the cores allow."""
     data = demo.make_data(out)
     jobs = []
     for seed, kernel, n in itertools.product(seeds, kernels, threads):
@@ -108,10 +107,13 @@ def sweep(
                 running.remove((process, n))
                 if process.returncode:
                     raise SystemExit(f"a run failed (exit {process.returncode}); see its log.txt")
-    runs = []
-    for seed, kernel, n in itertools.product(seeds, kernels, threads):
-        runs.append(json.loads((out / f"seed{seed}_{kernel}_t{n}" / "result.json").read_text()))
-    return runs
+
+
+def collected(out: Path) -> list[dict]:
+    """Every finished run under ``out``, by seed, kernels and threads: a sweep of some
+    combinations and a later one of others make one table."""
+    runs = [json.loads(p.read_text()) for p in out.glob("seed*_t*/result.json")]
+    return sorted(runs, key=lambda r: (r["seed"], r["kernel"], r["threads"]))
 
 
 def summarize(runs: list[dict]) -> dict:
@@ -151,7 +153,8 @@ def main() -> None:
     if args.set and not args.name:
         parser.error("--set changes the schedule: give --name, so the demo's results stay")
     out = Path(args.out)
-    runs = sweep(out, args.seeds, args.kernels, args.threads, args.set, args.cores)
+    sweep(out, args.seeds, args.kernels, args.threads, args.set, args.cores)
+    runs = collected(out)
     schedule = config.replace(demo.DemoSchedule(), **config.parse_overrides(args.set))
     results = {
         **machine(),

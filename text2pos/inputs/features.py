@@ -25,8 +25,8 @@ from text2pos.models.ops import rotate_z
 def file_digest(path: Path) -> str:
     """The file's content digest. Loading a Localizer asks for a checkpoint's several
     times (its cell index, its calibration): a file unchanged since the last call (same
-    inode, size and modification time; the writers of text2pos.io replace a file by renaming a new one
-    onto it, which gives it a new inode) is not read again."""
+    inode, size and modification time; the writers of text2pos.io replace a file by
+    renaming a new one onto it, which gives it a new inode) is not read again."""
     status = Path(path).stat()
     return _content_digest(
         str(Path(path).resolve()), status.st_ino, status.st_size, status.st_mtime_ns

@@ -1,7 +1,7 @@
 """The paper's training augmentations: hint shuffling, horizontal and vertical cell flips
 that swap east/west or north/south in the hints too, and instance rotation (a random one of
-the cached rotations of the PointNet++ features); and beyond the paper: a random subset of the hints,
-and hints rewritten in a person's words by the training phrasing generator."""
+the cached rotations of the PointNet++ features); and beyond the paper: a random subset of
+the hints, and hints rewritten in a person's words by the training phrasing generator."""
 
 from __future__ import annotations
 
