@@ -36,7 +36,11 @@ DEMO_PRETRAIN = config.replace(
 # test recall at k=1/5/10 within 5 m 0.03/0.10/0.16, against 0.10/0.27/0.39 with the
 # schedule; 12 epochs instead of 18 gave 0.06/0.18/0.28; benchmarks/demo_spread.py).
 DEMO_COARSE = config.replace(config.COARSE_PRESETS["best"], epochs=18)
-DEMO_FINE = config.replace(config.FINE_PRESETS["best"], epochs=6)
+# A higher rate than best's 3e-4: in 6 epochs of the small city (273 steps) the matcher at
+# 3e-4 may not yet leave its first answer, the cell's centre (seed 1 with the default CPU
+# kernels: k=1/5/10 within 5 m 0.07/0.23/0.34, the same as the centres at k=10; at 1e-3
+# 0.15/0.33/0.44 with the same coarse model; 12 epochs at 3e-4 0.11/0.32/0.44).
+DEMO_FINE = config.replace(config.FINE_PRESETS["best"], epochs=6, lr=1e-3)
 
 
 @dataclass(frozen=True)
