@@ -17,7 +17,8 @@ from text2pos.io import write_json
 
 
 def commit() -> str:
-    """The checkout's commit, with ``+changes`` when tracked files differ from it."""
+    """The checkout's commit, with ``+changes`` when the code that makes figures (the
+    package and the benchmarks, not their results) differs from it."""
     root = Path(__file__).resolve().parents[1]
 
     def git(*args: str) -> str:
@@ -25,7 +26,8 @@ def commit() -> str:
         return run.stdout.strip() if run.returncode == 0 else ""
 
     head = git("rev-parse", "--short", "HEAD") or "unknown"
-    return head + ("+changes" if git("status", "--porcelain", "--untracked-files=no") else "")
+    changed = git("status", "--porcelain", "--", "text2pos", "benchmarks", ":!benchmarks/results")
+    return head + ("+changes" if changed else "")
 
 
 def _cpu_model() -> str:
