@@ -204,6 +204,35 @@ def demo_range() -> list[str]:
     ]
 
 
+def demo_time() -> list[str]:
+    """docs/results.md: `make demo` from a clean clone, at several hours."""
+    timed = load("demo_time.json")
+    rows = []
+    for run in timed["runs"]:
+        wall = run["wall_s"]
+        stages = ", ".join(f"{name} {s:.0f}" for name, s in run["stages_s"].items())
+        recall = "/".join(f"{run['recall_within_5m'][k]:.2f}" for k in KS)
+        rows.append(
+            [
+                run["started_utc"],
+                run["commit"],
+                f"{int(wall // 60)} min {wall % 60:.0f} s",
+                f"{run['besides_stages_s']:.0f}",
+                stages,
+                recall + ("" if run["inside"] else " (outside the range)"),
+            ]
+        )
+    header = [
+        "started (UTC)",
+        "commit",
+        "make demo",
+        "install and the rest, s",
+        "stages, s",
+        "test recall k=1/5/10 within 5 m",
+    ]
+    return [*table(header, rows), "", source(timed)]
+
+
 TABLES: dict[str, Callable[[], list[str]]] = {
     "reach": reach,
     "full-city": full_city,
@@ -212,6 +241,7 @@ TABLES: dict[str, Callable[[], list[str]]] = {
     "latency": latency,
     "demo-spread": demo_spread,
     "demo-range": demo_range,
+    "demo-time": demo_time,
 }
 
 
