@@ -57,9 +57,9 @@ class DemoSchedule:
 # seeds, CPU kernels and thread counts of benchmarks/results/demo_spread.json
 # (benchmarks/demo_spread.py; tests/test_docs.py checks the two agree).
 EXPECTED_RECALL: dict[str, tuple[float, float]] = {
-    "1": (0.0, 1.0),
-    "5": (0.0, 1.0),
-    "10": (0.0, 1.0),
+    "1": (0.11, 0.18),
+    "5": (0.28, 0.41),
+    "10": (0.34, 0.49),
 }
 
 
