@@ -55,6 +55,10 @@ def one_run() -> dict:
             raise SystemExit(f"make demo failed ({run.returncode}):\n{run.stderr[-2000:]}")
         result = parse(run.stdout)
         result["started_utc"] = started.strftime("%Y-%m-%d %H:%M")
+        clone_head = ["git", "rev-parse", "--short", "HEAD"]
+        result["commit"] = subprocess.run(
+            clone_head, cwd=folder, capture_output=True, text=True, check=True
+        ).stdout.strip()
         result["wall_s"] = round(wall, 1)
         # the install, the imports and the picture at the end: what the stages leave
         result["besides_stages_s"] = round(wall - sum(result["stages_s"].values()), 1)
@@ -74,7 +78,7 @@ def main() -> None:
     args = parser.parse_args()
     out = Path(args.out)
     earlier = [] if args.fresh or not out.exists() else json.loads(out.read_text())["runs"]
-    runs = earlier + [{**one_run(), "commit": machine()["commit"]} for _ in range(args.runs)]
+    runs = earlier + [one_run() for _ in range(args.runs)]
     walls = [r["wall_s"] for r in runs]
     results = {
         **machine(),

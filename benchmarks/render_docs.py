@@ -42,8 +42,9 @@ def load(name: str) -> dict:
 
 def source(results: dict) -> str:
     """The line under a table: what made its figures, when, at which commit, where."""
+    where = results["machine"] + (f", {results['cores']} cores" if "cores" in results else "")
     line = (
-        f"Measured {results['date']} at commit {results['commit']} on {results['machine']} "
+        f"Measured {results['date']} at commit {results['commit']} on {where} "
         f"with `{results['command']}`"
     )
     if results.get("transcribed"):
@@ -171,11 +172,8 @@ def demo_spread() -> list[str]:
     rows = []
     for run in spread["runs"]:
         recall = "/".join(f"{run['recall_within_5m'][k]:.2f}" for k in KS)
-        seconds = sum(run["seconds"].values())
-        rows.append(
-            [str(run["seed"]), run["kernel"], str(run["threads"]), recall, f"{seconds:.0f}"]
-        )
-    header = ["seed", "CPU kernels", "threads", "recall k=1/5/10 within 5 m", "seconds"]
+        rows.append([str(run["seed"]), run["kernel"], str(run["threads"]), recall])
+    header = ["seed", "CPU kernels", "threads", "test recall k=1/5/10 within 5 m"]
     return [*table(header, rows), "", *demo_range_lines(spread), "", source(spread)]
 
 

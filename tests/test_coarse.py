@@ -117,10 +117,13 @@ def test_word_lstm_against_packed_sequences():
     )
     _, (state, _) = encoder.word_lstm(packed)
     expected = torch.cat([state[0], state[1]], dim=-1)
-    torch.testing.assert_close(encoder.encode_hints(tokens), expected, atol=1e-6, rtol=1e-5)
+    # two paths of other batch shapes, so other summation orders: float32 gates of ~32
+    # unit-scale terms over 12 steps round by up to a few 1e-6 in absolute terms, however
+    # near 0 a state is: atol 1e-5 (a wrong step or hint gives ~1e-1)
+    torch.testing.assert_close(encoder.encode_hints(tokens), expected, atol=1e-5, rtol=1e-5)
     with torch.no_grad():  # the packed path of inference, against the training path
         torch.testing.assert_close(
-            encoder.encode_hints(tokens), expected.detach(), atol=1e-6, rtol=1e-5
+            encoder.encode_hints(tokens), expected.detach(), atol=1e-5, rtol=1e-5
         )
 
 
@@ -167,7 +170,10 @@ def test_ranking_loss_hand_cases():
     assert ranking_loss(eye, eye, none_same, 0.35).item() == 0.0
     # all embeddings equal: every one of the 2 * 4 * 3 terms costs the margin
     ones = torch.ones(4, 1)
-    assert ranking_loss(ones, ones, none_same, 0.35).item() == pytest.approx(2 * 4 * 3 * 0.35 / 4)
+    # a float32 sum of 24 terms of 0.35: up to ~24 eps / 2 = 1.4e-6 relative
+    assert ranking_loss(ones, ones, none_same, 0.35).item() == pytest.approx(
+        2 * 4 * 3 * 0.35 / 4, rel=1e-5
+    )
     # pairs of the same cell are not negatives
     all_same = torch.ones(4, 4, dtype=torch.bool)
     assert ranking_loss(ones, ones, all_same, 0.35).item() == 0.0
@@ -176,7 +182,8 @@ def test_ranking_loss_hand_cases():
 def test_info_nce_hand_cases():
     none_same = torch.eye(4, dtype=torch.bool)
     ones = torch.ones(4, 1)
-    assert info_nce_loss(ones, ones, none_same, 0.1).item() == pytest.approx(np.log(4), rel=1e-6)
+    # float32 log and means: a few ulps (eps 1.2e-7) on other kernels
+    assert info_nce_loss(ones, ones, none_same, 0.1).item() == pytest.approx(np.log(4), rel=1e-5)
     eye = torch.eye(4)
     expected = -np.log(np.exp(10) / (np.exp(10) + 3))
     assert info_nce_loss(eye, eye, none_same, 0.1).item() == pytest.approx(expected, rel=1e-3)

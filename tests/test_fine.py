@@ -40,7 +40,12 @@ def test_sinkhorn_without_gradients_is_the_log_form(spread):
     rows = torch.cat([hint_mask, torch.ones(3, 1, dtype=torch.bool)], 1)
     cols = torch.cat([object_mask, torch.ones(3, 1, dtype=torch.bool)], 1)
     valid = rows[:, :, None] & cols[:, None, :]
-    torch.testing.assert_close(scaling_form.exp(), log_form.detach().exp(), atol=1e-5, rtol=0)
+    # The log form is float32: a log mass near 0 is a sum of scores and potentials of
+    # |scores| (up to ~3 spread) that cancel, so it carries rounding of ~eps |scores|, which
+    # exp turns into that much absolute error on a mass near 1: allow 4 eps max |scores|
+    # (spread 40: 6.4e-5; 1e-5 for the small spreads).
+    atol = max(1e-5, 4 * torch.finfo(torch.float32).eps * scores.abs().max().item())
+    torch.testing.assert_close(scaling_form.exp(), log_form.detach().exp(), atol=atol, rtol=0)
     real = valid & (log_form.detach() > -30)  # log values where the mass is not ~0
     torch.testing.assert_close(scaling_form[real], log_form.detach()[real], atol=1e-3, rtol=0)
     assert torch.isfinite(scaling_form).all() and (scaling_form[~valid] < -1e8).all()

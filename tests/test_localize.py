@@ -78,11 +78,20 @@ def test_localize_ranks_cells_of_the_map(localizer):
         assert db.scenes[db.cell_scene[c]] == a.scene
         # the fine estimate lies in (or at the edge of) its cell
         assert np.all(np.abs(np.array(a.xy) - db.cell_center_w[c]) <= db.cell_size[c] / 2 + 1)
-    # faiss ranks as scoring every cell by hand
+    # faiss ranks as scoring every cell by hand. Both are float32 dot products of unit
+    # vectors (sum |a_i b_i| <= 1) summed in other orders (faiss's and BLAS's kernels): they
+    # differ in absolute terms, however near zero a score is, by ~sqrt(D) eps (D eps / 2 at
+    # worst); allow 4 sqrt(D) eps (D = 256: 7.6e-6), below the gaps between the top
+    # cells' scores (3e-5 to 8e-4 on the tiny map) and far below a wrong score's error.
     hints = [read_description(a_description(localizer)).canonical()]
     brute = localizer.cell_embeddings @ localizer.embed_descriptions(hints)[0]
-    assert [a.cell_index for a in answers] == np.argsort(-brute)[:5].tolist()
-    np.testing.assert_allclose(scores, np.sort(brute)[::-1][:5], rtol=1e-5)
+    atol = 4 * np.sqrt(localizer.cell_embeddings.shape[1]) * np.finfo(np.float32).eps
+    top = np.sort(brute)[::-1][:5]
+    np.testing.assert_allclose(scores, top, rtol=0, atol=atol)
+    # the answers are the 5 best cells by hand (cells tied within atol in either order)
+    cells = [a.cell_index for a in answers]
+    assert len(set(cells)) == 5
+    np.testing.assert_allclose(brute[cells], top, rtol=0, atol=atol)
 
 
 def test_added_index_rows_answer_in_their_cell(tiny_data, tiny_models):
