@@ -23,7 +23,8 @@ $(BIN)/text2pos: pyproject.toml requirements/base.txt
 $(VENV)/.dev: $(BIN)/text2pos requirements/dev.txt
 	$(PIP_LOCKED) -r requirements/dev.txt
 	# the tests start many processes: compile once what the demo's install left uncompiled
-	$(BIN)/python -m compileall -q -j 0 $(VENV)/lib > /dev/null
+	# (torch ships one test file of Python 3.12 syntax, hence -x)
+	$(BIN)/python -m compileall -q -j 0 -x 'py312_' $(VENV)/lib > /dev/null
 	touch $(VENV)/.dev
 
 install: $(BIN)/text2pos
