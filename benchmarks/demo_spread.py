@@ -24,7 +24,7 @@ import json
 import os
 import subprocess
 import sys
-import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -40,14 +40,7 @@ def one_run(data: Path, run: Path, seed: int, threads: int, overrides: list[str]
     """Train, calibrate and evaluate one seed in this process; writes ``run/result.json``."""
     torch.set_num_threads(threads)
     schedule = config.replace(demo.DemoSchedule(), **config.parse_overrides(overrides))
-    seconds: dict[str, float] = {}
-
-    def timed(stage: str, work):
-        start = time.perf_counter()
-        result = work()
-        seconds[stage] = round(time.perf_counter() - start, 1)
-        return result
-
+    timed = demo.StageSeconds()
     coarse_path, fine_path = demo.train(data, run, seed=seed, timed=timed, schedule=schedule)
     summaries = timed(
         "evaluate", lambda: demo.evaluate_test(data, coarse_path, fine_path, run / "eval")
@@ -58,7 +51,7 @@ def one_run(data: Path, run: Path, seed: int, threads: int, overrides: list[str]
         "kernel_used": torch.backends.cpu.get_cpu_capability(),
         "threads": torch.get_num_threads(),
         "recall_within_5m": demo.demo_recall(summaries),
-        "seconds": seconds,
+        "seconds": dict(timed),
     }
     write_results(result, run / "result.json")
     return result
@@ -72,41 +65,38 @@ def sweep(
     overrides: list[str],
     cores: int,
 ) -> None:
-    """Every (seed, kernel, threads) run not yet done, side by side where the cores allow."""
+    """Every (seed, kernel, threads) run not yet done: the runs of one thread count side by
+    side, as many as ``cores`` holds, the 2-thread runs first (alone on the machine, their
+    seconds are the demo's)."""
     data = demo.make_data(out)
-    jobs = []
-    for seed, kernel, n in itertools.product(seeds, kernels, threads):
+
+    def run_one(job: tuple[int, str, int]) -> None:
+        seed, kernel, n = job
         run = out / f"seed{seed}_{kernel}_t{n}"
-        if not (run / "result.json").exists():
-            jobs.append((seed, kernel, n, run))
-    running: list[tuple[subprocess.Popen, int]] = []
-    # the 2-thread runs first: alone on the machine, their seconds are the demo's
-    jobs.sort(key=lambda job: -job[2])
-    while jobs or running:
-        busy = sum(n for _, n in running)
-        if jobs and busy + jobs[0][2] <= cores and (not running or jobs[0][2] == 1):
-            seed, kernel, n, run = jobs.pop(0)
-            run.mkdir(parents=True, exist_ok=True)
-            env = {
-                **os.environ,
-                "ATEN_CPU_CAPABILITY": kernel,
-                "OMP_NUM_THREADS": str(n),
-                "MKL_NUM_THREADS": str(n),
-                "NUMBA_NUM_THREADS": str(n),
-            }
-            command = [sys.executable, __file__, "--one", "--data", str(data), "--run", str(run)]
-            command += ["--seed", str(seed), "--threads", str(n)]
-            command += [f"--set={item}" for item in overrides]
-            log = open(run / "log.txt", "w")
-            running.append((subprocess.Popen(command, env=env, stdout=log, stderr=log), n))
-            print(f"started seed {seed}, kernel {kernel}, {n} thread(s): {run}", flush=True)
-            continue
-        time.sleep(2)
-        for process, n in list(running):
-            if process.poll() is not None:
-                running.remove((process, n))
-                if process.returncode:
-                    raise SystemExit(f"a run failed (exit {process.returncode}); see its log.txt")
+        run.mkdir(parents=True, exist_ok=True)
+        env = {
+            **os.environ,
+            "ATEN_CPU_CAPABILITY": kernel,
+            "OMP_NUM_THREADS": str(n),
+            "MKL_NUM_THREADS": str(n),
+            "NUMBA_NUM_THREADS": str(n),
+        }
+        command = [sys.executable, __file__, "--one", "--data", str(data), "--run", str(run)]
+        command += ["--seed", str(seed), "--threads", str(n)]
+        command += [f"--set={item}" for item in overrides]
+        print(f"started seed {seed}, kernel {kernel}, {n} thread(s): {run}", flush=True)
+        with open(run / "log.txt", "w") as log:
+            if subprocess.run(command, env=env, stdout=log, stderr=log).returncode:
+                raise SystemExit(f"a run failed; see {run / 'log.txt'}")
+
+    jobs = [
+        job
+        for job in itertools.product(seeds, kernels, threads)
+        if not (out / "seed{}_{}_t{}".format(*job) / "result.json").exists()
+    ]
+    for n in sorted(set(threads), reverse=True):
+        with ThreadPoolExecutor(max(1, cores // n)) as pool:
+            list(pool.map(run_one, [job for job in jobs if job[2] == n]))
 
 
 def collected(out: Path) -> list[dict]:

@@ -13,7 +13,10 @@ def test_demo_trains_and_judges_its_recall(tiny_data, tmp_path):
         coarse={"epochs": 1},
         fine={"epochs": 1},
     )
-    coarse, fine = demo.train(tiny_data, tmp_path / "run", seed=3, schedule=schedule)
+    timed = demo.StageSeconds()
+    coarse, fine = demo.train(tiny_data, tmp_path / "run", seed=3, timed=timed, schedule=schedule)
+    assert list(timed) == ["pointnet", "coarse", "fine", "calibrate"]
+    assert all(seconds > 0 for seconds in timed.values())
     for name in ("pointnet", "coarse", "fine"):
         saved = json.loads((tmp_path / "run" / f"{name}_config.json").read_text())
         assert saved["seed"] == 3 and saved["epochs"] == 1

@@ -13,7 +13,6 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
 
 import numpy as np
 
@@ -34,8 +33,11 @@ DEMO_PRETRAIN = config.replace(
 # best's warm-up epoch and cosine decay: at the constant rate some seeds learn slowly in
 # their first epochs and end far below the floor (seed 0 with the default CPU kernels:
 # test recall at k=1/5/10 within 5 m 0.03/0.10/0.16, against 0.10/0.27/0.39 with the
-# schedule; 12 epochs instead of 18 gave 0.06/0.18/0.28; benchmarks/demo_spread.py).
-DEMO_COARSE = config.replace(config.COARSE_PRESETS["best"], epochs=18)
+# schedule). Half best's width: on the small city's 1 454 training descriptions 128
+# dimensions learn as well as 256 or better (seeds 0-2, AVX2, 2 threads: worst run
+# 0.13/0.29/0.37 against 0.12/0.28/0.34) in 2.5 times less time (4 s an epoch against 10 s);
+# 12 epochs instead of 18 dropped seed 2 to 0.10/0.24/0.32 (benchmarks/demo_spread.py).
+DEMO_COARSE = config.replace(config.COARSE_PRESETS["best"], epochs=18, model={"dim": 128})
 # A higher rate than best's 3e-4: in 6 epochs of the small city (273 steps) the matcher at
 # 3e-4 may not yet leave its first answer, the cell's centre (seed 1 with the default CPU
 # kernels: k=1/5/10 within 5 m 0.07/0.23/0.34, the same as the centres at k=10; at 1e-3
@@ -63,26 +65,25 @@ EXPECTED_RECALL: dict[str, tuple[float, float]] = {
 }
 
 
-class Timer(Protocol):
-    def __call__(self, stage: str, run: Callable[[], Path]) -> Path: ...
+class StageSeconds(dict):
+    """The wall seconds of each stage of a run: call it with a stage's name and its work."""
+
+    def __call__(self, stage: str, work: Callable[[], Path]) -> Path:
+        start = time.perf_counter()
+        result = work()
+        self[stage] = round(time.perf_counter() - start, 1)
+        return result
 
 
-def make_data(out: Path, workers: int = 2, timed: Timer | None = None) -> Path:
+def make_data(out: Path, workers: int = 2, timed: StageSeconds | None = None) -> Path:
     """The small city into ``out/city`` and its dataset into ``out/data`` (both idempotent);
     returns the dataset."""
-    out = Path(out)
-    city = _stage(
-        timed, "synth", lambda: generate.main(config.SYNTH_PRESETS["small"], out / "city")
-    )
-    return _stage(
-        timed,
+    out, timed = Path(out), StageSeconds() if timed is None else timed
+    city = timed("synth", lambda: generate.main(config.SYNTH_PRESETS["small"], out / "city"))
+    return timed(
         "prepare",
         lambda: prepare.main(config.PrepareConfig(), city, out / "data", workers=workers),
     )
-
-
-def _stage(timed: Timer | None, name: str, work: Callable[[], Path]) -> Path:
-    return timed(name, work) if timed else work()
 
 
 def train(
@@ -90,7 +91,7 @@ def train(
     run: Path,
     seed: int = 0,
     device: str = "cpu",
-    timed: Timer | None = None,
+    timed: StageSeconds | None = None,
     schedule: DemoSchedule = DemoSchedule(),
 ) -> tuple[Path, Path]:
     """PointNet++, coarse and fine training and the calibration of the answers into ``run``,
@@ -99,15 +100,12 @@ def train(
     def conf(stage_conf):
         return config.replace(stage_conf, seed=seed, device=device)
 
-    pointnet = _stage(timed, "pointnet", lambda: pretrain.main(conf(schedule.pretrain), data, run))
-    coarse_path = _stage(
-        timed, "coarse", lambda: coarse.main(conf(schedule.coarse), data, pointnet, run)
-    )
-    fine_path = _stage(timed, "fine", lambda: fine.main(conf(schedule.fine), data, pointnet, run))
+    timed = StageSeconds() if timed is None else timed
+    pointnet = timed("pointnet", lambda: pretrain.main(conf(schedule.pretrain), data, run))
+    coarse_path = timed("coarse", lambda: coarse.main(conf(schedule.coarse), data, pointnet, run))
+    fine_path = timed("fine", lambda: fine.main(conf(schedule.fine), data, pointnet, run))
     calibration = config.CalibrateConfig(device=device)
-    _stage(
-        timed, "calibrate", lambda: calibrate.main(calibration, data, coarse_path, fine_path, run)
-    )
+    timed("calibrate", lambda: calibrate.main(calibration, data, coarse_path, fine_path, run))
     return coarse_path, fine_path
 
 
@@ -146,14 +144,7 @@ def judge(recall: dict[str, float]) -> str:
 def main(out: Path, workers: int = 2, device: str = "cpu", seed: int = 0) -> Path:
     """Run the chain into ``out``; returns ``out/eval/summaries.json``."""
     out = Path(out)
-    seconds: dict[str, float] = {}
-
-    def timed(stage: str, run: Callable[[], Path]) -> Path:
-        start = time.perf_counter()
-        result = run()
-        seconds[stage] = time.perf_counter() - start
-        return result
-
+    timed = StageSeconds()
     data = make_data(out, workers, timed)
     run = out / "run"
     coarse_path, fine_path = train(data, run, seed=seed, device=device, timed=timed)
@@ -175,7 +166,7 @@ def main(out: Path, workers: int = 2, device: str = "cpu", seed: int = 0) -> Pat
         f"\ncity (KITTI-360 layout): {out / 'city'}\ndataset: {data}\nmodels: {run}\n"
         f"evaluation: {summaries.parent}\none query with its top-3 cells: {picture}\n\n"
         f"localize a description:\n  {command}\n\nseconds per stage: "
-        + ", ".join(f"{stage} {t:.0f}" for stage, t in seconds.items())
+        + ", ".join(f"{stage} {t:.0f}" for stage, t in timed.items())
         + "\n\ntest recall (the answers of the test split, ranked by the calibration):\n"
         + judge(demo_recall(summaries))
     )

@@ -6,12 +6,14 @@ from torch import nn
 
 
 def mlp(dims: list[int], last_activation: bool = True) -> nn.Sequential:
-    """Linear layers with ReLU between them (and after the last one if asked)."""
+    """Linear layers with ReLU between them (and after the last one if asked). The ReLUs
+    work in place: a linear layer's backward pass needs its input, not its output, and the
+    copy they save is the largest tensor of PointNet++'s grouped points."""
     layers: list[nn.Module] = []
     for i in range(len(dims) - 1):
         layers.append(nn.Linear(dims[i], dims[i + 1]))
         if i < len(dims) - 2 or last_activation:
-            layers.append(nn.ReLU())
+            layers.append(nn.ReLU(inplace=True))
     return nn.Sequential(*layers)
 
 

@@ -23,7 +23,9 @@ class SetAbstraction(nn.Module):
     def __init__(self, centers: int, radius: float, neighbors: int, in_dim: int, widths) -> None:
         super().__init__()
         self.centers, self.radius, self.neighbors = centers, radius, neighbors
-        self.mlp = mlp([in_dim + 3, *widths])
+        # The last ReLU comes after the max pooling (they commute, ReLU being monotone):
+        # on S centres instead of their S x K neighbours.
+        self.mlp = mlp([in_dim + 3, *widths], last_activation=False)
 
     def grouping(self, xyz: torch.Tensor) -> Grouping:
         """Farthest point sampling and the ball query of xyz (B, N, 3): the indices of the
@@ -41,7 +43,7 @@ class SetAbstraction(nn.Module):
         centers = gather(xyz, center_index)
         relative = (gather(xyz, group) - centers[:, :, None]) / self.radius
         grouped = torch.cat([relative, gather(features, group)], dim=-1)
-        return centers, self.mlp(grouped).max(dim=2).values
+        return centers, torch.relu(self.mlp(grouped).max(dim=2).values)
 
 
 class PointNet2(nn.Module):

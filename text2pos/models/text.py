@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
 import torch
 from torch import nn
 from torch.nn.utils.rnn import pack_padded_sequence
@@ -29,11 +30,12 @@ def build_vocabulary(sentences: list[str]) -> list[str]:
 def encode_tokens(sentences: list[str], vocabulary: list[str], length: int = 16) -> torch.Tensor:
     """(S, length) token ids; unknown words map to UNK, short hints are padded with PAD."""
     index = {w: i for i, w in enumerate(vocabulary)}
-    out = torch.zeros(len(sentences), length, dtype=torch.long)
+    # filled in numpy, one tensor at the end: a batch of training hints is some 400 rows
+    out = np.zeros((len(sentences), length), np.int64)
     for i, s in enumerate(sentences):
         ids = [index.get(w, 1) for w in tokenize(s)][:length]
-        out[i, : len(ids)] = torch.tensor(ids, dtype=torch.long)
-    return out
+        out[i, : len(ids)] = ids
+    return torch.from_numpy(out)
 
 
 class LSTMTextEncoder(nn.Module):
