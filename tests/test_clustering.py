@@ -6,6 +6,8 @@ from text2pos.dataset.clustering import (
     _ranges,
     dbscan_reference,
     keep_clusters,
+    points_in_box,
+    tile_keys,
     tile_order,
 )
 
@@ -92,6 +94,23 @@ def test_keep_clusters():
     labels = np.array([0, 0, 0, 1, -1, 2, 2, 2, 2, 1])
     np.testing.assert_array_equal(keep_clusters(labels, 3), [1, 1, 1, 0, 0, 2, 2, 2, 2, 0])
     assert keep_clusters(labels, 3).dtype == np.uint8
+
+
+def test_points_in_box_matches_naive():
+    # float32 points, boxes whose edges fall on points, on tile borders and below the grid
+    rng = np.random.default_rng(0)
+    xyz = rng.uniform(-60, 60, (4000, 3)).astype(np.float32)
+    xyz = xyz[tile_order(xyz, 8.0, ORIGIN)]
+    keys = tile_keys(xyz, 8.0, ORIGIN)
+    x, y = xyz[:, 0].astype(np.float64), xyz[:, 1].astype(np.float64)
+    boxes = [rng.uniform(-70, 70, 2).tolist() + [0, 0] for _ in range(40)]
+    boxes = [[a, b, a + rng.uniform(0, 40), b + rng.uniform(0, 40)] for a, b, _, _ in boxes]
+    boxes += [[float(x[7]), float(y[7]), float(x[9]), float(y[9])], [-100.0, -100.0, -92.0, -84.0]]
+    boxes += [[-150.0, -150.0, -20.0, 10.0], [-4.0, -4.0, -4.0, 30.0]]
+    for box in boxes:
+        x0, y0, x1, y1 = box
+        naive = np.flatnonzero((x >= x0) & (x < x1) & (y >= y0) & (y < y1))
+        np.testing.assert_array_equal(points_in_box(xyz, keys, 8.0, ORIGIN, np.array(box)), naive)
 
 
 def test_ranges_matches_naive():

@@ -58,10 +58,25 @@ def points_in_box(
     tx = np.arange(max(tx0, 0), tx1 + 1)
     lo = np.searchsorted(keys, tx * KEY_STRIDE + max(ty0, 0), "left")
     hi = np.searchsorted(keys, tx * KEY_STRIDE + ty1, "right")
-    idx = _ranges(lo, hi)
-    xy = xyz[idx, :2].astype(np.float64)  # float32 stored points compare as float64
-    inside = (xy[:, 0] >= x0) & (xy[:, 0] < x1) & (xy[:, 1] >= y0) & (xy[:, 1] < y1)
-    return idx[inside]
+    return _inside_of_ranges(xyz, lo, hi, float(x0), float(y0), float(x1), float(y1))
+
+
+@numba.njit(cache=True, nogil=True)
+def _inside_of_ranges(
+    xyz: np.ndarray, lo: np.ndarray, hi: np.ndarray, x0: float, y0: float, x1: float, y1: float
+) -> np.ndarray:
+    """The indices in ``lo[i]:hi[i]`` (over all i, in order) of the points inside the box;
+    float32 points compare as float64. One pass, with no index or mask arrays: the
+    descriptions of a scene ask for some 35 000 boxes."""
+    out = np.empty(max(int(np.maximum(hi - lo, 0).sum()), 0), np.int64)
+    n = 0
+    for r in range(len(lo)):
+        for i in range(lo[r], hi[r]):
+            x, y = np.float64(xyz[i, 0]), np.float64(xyz[i, 1])
+            if x >= x0 and x < x1 and y >= y0 and y < y1:
+                out[n] = i
+                n += 1
+    return out[:n]
 
 
 def tile_order(xyz: np.ndarray, tile_m: float, origin: np.ndarray) -> np.ndarray:
