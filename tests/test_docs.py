@@ -46,9 +46,11 @@ def test_a_changed_figure_is_caught(render_docs):
 
 
 def test_demo_prints_the_measured_range():
-    from text2pos import demo
+    from text2pos import config, demo
 
     spread = json.loads((BENCHMARKS / "results" / "demo_spread.json").read_text())
+    # the runs are of the schedule the demo trains with
+    assert spread["schedule"] == config.to_dict(demo.DemoSchedule())
     for k, s in spread["recall_within_5m"].items():
         low, high = demo.EXPECTED_RECALL[k]
         assert low == math.floor(s["min"] * 100) / 100, k

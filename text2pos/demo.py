@@ -59,9 +59,9 @@ class DemoSchedule:
 # seeds, CPU kernels and thread counts of benchmarks/results/demo_spread.json
 # (benchmarks/demo_spread.py; tests/test_docs.py checks the two agree).
 EXPECTED_RECALL: dict[str, tuple[float, float]] = {
-    "1": (0.11, 0.18),
-    "5": (0.28, 0.41),
-    "10": (0.34, 0.49),
+    "1": (0.12, 0.19),
+    "5": (0.29, 0.41),
+    "10": (0.36, 0.50),
 }
 
 
