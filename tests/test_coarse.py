@@ -8,6 +8,7 @@ from text2pos import config
 from text2pos.models.coarse import (
     CoarseModel,
     EdgeConvCellEncoder,
+    PublishedEdgeConvCellEncoder,
     TransformerCellEncoder,
     info_nce_loss,
     ranking_loss,
@@ -26,6 +27,7 @@ CELL_ENCODERS = {
     "edgeconv": lambda: EdgeConvCellEncoder(16, k=8),
     "transformer": lambda: TransformerCellEncoder(16),
     "transformer, relative positions": lambda: TransformerCellEncoder(16, relative_positions=True),
+    "published edgeconv": lambda: PublishedEdgeConvCellEncoder(16, k=8),
 }
 
 
@@ -163,6 +165,76 @@ def test_text_encoders():
     torch.testing.assert_close(out, shuffled, atol=1e-5, rtol=1e-5)  # hint order carries nothing
 
 
+def test_joined_description_matches_one_sequence_at_a_time():
+    # the published code's text branch: all hints' words, without full stops, as one
+    # sequence; each description alone through the LSTM is the reference
+    hints = [
+        ["The pose is west of a gray pole.", "The pose is on-top of a black box."] * 3,
+        ["The pose is north of a dark-green vegetation."] * 2 + ["The pose is east of a lamp."] * 4,
+    ]
+    vocab = build_vocabulary([h for row in hints for h in row])
+    assert vocab[:3] == ["<pad>", "<unk>", "."]
+    torch.manual_seed(0)
+    encoder = LSTMTextEncoder(len(vocab), 16, aggregation="joined").eval()
+    assert not hasattr(encoder, "hint_lstm") and encoder.out is None
+    tokens = encode_tokens([h for row in hints for h in row], vocab).reshape(2, 6, -1)
+    out = encoder({"tokens": tokens})
+    assert set(out) == {"description"} and out["description"].shape == (2, 16)
+    index = {w: i for i, w in enumerate(vocab)}
+    for row, got in zip(hints, out["description"]):
+        words = [index[w] for h in row for w in tokenize(h) if w != "."]
+        _, (state, _) = encoder.word_lstm(encoder.embed(torch.tensor([words])))
+        # float32: the packed and the dense LSTM sum the same terms in another order
+        torch.testing.assert_close(got, state.mean(dim=0)[0], atol=1e-6, rtol=1e-5)
+
+
+def test_joined_text_encoder_has_the_published_size():
+    # 1.06 M parameters at 256 dimensions (the published code with its ~43-word vocabulary)
+    encoder = LSTMTextEncoder(43, 256, aggregation="joined")
+    assert abs(sum(p.numel() for p in encoder.parameters()) - 1.06e6) < 0.01e6
+
+
+def test_published_layers_have_the_published_sizes():
+    # the published code's object encoder (without its unused ablation embeddings) and cell
+    # encoder at 256 dimensions, counted from its layer definitions
+    from text2pos.models.instance import PublishedInstanceEncoder
+
+    def size(module):
+        return sum(p.numel() for p in module.parameters())
+
+    assert size(PublishedInstanceEncoder(256, 256)) == 298_752
+    assert size(PublishedEdgeConvCellEncoder(256)) == 330_752
+
+
+def test_published_layers_batch_statistics_skip_padding():
+    # in training BatchNorm normalises over the batch: padding rows, whatever they hold,
+    # must not enter its statistics, so the real rows' outputs are the same
+    from text2pos.models.instance import PublishedInstanceEncoder
+
+    torch.manual_seed(0)
+    instances, cells = (
+        PublishedInstanceEncoder(8, 16).train(),
+        PublishedEdgeConvCellEncoder(16).train(),
+    )
+    mask = torch.tensor([[True] * 5 + [False] * 2, [True] * 7])
+    batch = {
+        "features": torch.randn(2, 7, 8),
+        "rgb": torch.rand(2, 7, 3),
+        "center": torch.rand(2, 7, 3),
+    }
+    garbage = {k: v.clone() for k, v in batch.items()}
+    for v in garbage.values():
+        v[0, 5:] = 1e6
+    a = instances({**batch, "mask": mask})
+    b = instances({**garbage, "mask": mask})
+    torch.testing.assert_close(a[mask], b[mask])
+    assert (b[~mask] == 0).all()
+    x = torch.randn(2, 7, 16)
+    y = x.clone()
+    y[0, 5:] = 1e6
+    torch.testing.assert_close(cells(x, mask), cells(y, mask))
+
+
 def test_ranking_loss_hand_cases():
     eye = torch.eye(4)
     none_same = torch.eye(4, dtype=torch.bool)
@@ -255,6 +327,7 @@ def test_overfits_tiny_set(preset, tiny_data, tiny_pointnet, tmp_path):
             {"cell_encoder": "transformer", "relative_positions": True},
         ),
         ("best", {"hint_aggregation": "transformer"}),
+        ("paper", {"hint_aggregation": "joined", "published_layers": True}),
     ],
 )
 def test_presets_train_end_to_end(preset, model, tiny_data, tiny_pointnet, tmp_path):

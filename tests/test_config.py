@@ -161,7 +161,7 @@ def test_learning_rate_schedule_warms_up_and_decays_to_zero() -> None:
     "model, message",
     [
         ({"relative_positions": True}, "only the transformer cell encoder"),
-        ({"hint_aggregation": "gru"}, "is not lstm or transformer"),
+        ({"hint_aggregation": "gru"}, "is not joined, lstm or transformer"),
         ({"text_encoder": "sentence", "hint_aggregation": "transformer"}, "only the lstm text"),
     ],
 )

@@ -233,3 +233,33 @@ def test_file_digest_follows_the_content_when_a_file_is_replaced(tmp_path):
     os.utime(tmp_path / "new", ns=(stat.st_atime_ns, stat.st_mtime_ns))
     os.replace(tmp_path / "new", path)
     assert file_digest(path) == hashlib.blake2b(b"other", digest_size=16).hexdigest()
+
+
+def test_joined_text_model_localizes(tiny_data, tiny_models, tmp_path):
+    # the published code's text branch reads a description whole: no hint states to keep
+    import shutil
+
+    import torch
+
+    from text2pos import config
+    from text2pos.training import coarse
+
+    pointnet = tiny_models[0].parent / "pointnet.pt"
+    shutil.copy(pointnet, tmp_path / "pointnet.pt")
+    conf = config.replace(
+        config.COARSE_PRESETS["paper"], epochs=1, model={"hint_aggregation": "joined"}
+    )
+    path = coarse.main(conf, tiny_data, tmp_path / "pointnet.pt", tmp_path)
+    joined = Localizer.load(tiny_data, path, tiny_models[1])
+    assert joined.coarse.text.aggregation == "joined"
+    text = " ".join(str(h) for h in joined.database.desc_hints[0])
+    answers = joined.localize(text, k=3)
+    assert [a.rank for a in answers] == [1, 2, 3]
+    hints = [read_description(text).canonical()]
+    brute = joined.cell_embeddings @ joined.embed_descriptions(hints)[0]
+    atol = 4 * np.sqrt(joined.cell_embeddings.shape[1]) * np.finfo(np.float32).eps
+    np.testing.assert_allclose([a.score for a in answers], np.sort(brute)[::-1][:3], atol=atol)
+    with torch.no_grad():  # the same as the model on the description's tokens
+        tokens = joined.coarse_text(hints)
+        direct = joined.coarse.encode_text(tokens)[0].numpy()
+    np.testing.assert_allclose(joined.embed_descriptions(hints)[0], direct, atol=1e-6)

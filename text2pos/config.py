@@ -243,10 +243,16 @@ class CoarseModelConfig:
     # the transformer's attention biased by each pair of instances' offset (learned per head)
     relative_positions: bool = False
     text_encoder: str = "lstm"  # lstm | sentence (frozen MiniLM per hint + trained head)
-    # how the word LSTM's hints make a description: a second LSTM over them (the paper), or
-    # a transformer where the hints attend to each other, then max pooling (later methods)
-    hint_aggregation: str = "lstm"  # lstm | transformer
+    # how the LSTM text encoder makes a description: all hints' words as one sequence
+    # through one LSTM (the paper's "complete position description", its code), each hint
+    # through the word LSTM and a second LSTM over the hints, or a transformer where the
+    # hints attend to each other, then max pooling (later methods)
+    hint_aggregation: str = "lstm"  # joined | lstm | transformer (models/text.py)
     edgeconv_k: int = 8
+    # The published code's object and cell layers (models/instance.py, models/coarse.py
+    # ``Published*``): BatchNorm and ReLU after every linear layer, the object's three
+    # embeddings and the object embedding normalised, a two-layer head after the pooling.
+    published_layers: bool = False
     layers: int = 2
     size_embedding: bool = False  # instance log extent and point count
     sentence_dim: int = 384
@@ -264,11 +270,13 @@ class CoarseModelConfig:
             raise ConfigError(f"cell_encoder: {self.cell_encoder!r} is not edgeconv or transformer")
         if self.text_encoder not in ("lstm", "sentence"):
             raise ConfigError(f"text_encoder: {self.text_encoder!r} is not lstm or sentence")
+        if self.published_layers and (self.cell_encoder != "edgeconv" or self.size_embedding):
+            raise ConfigError("published_layers: EdgeConv without size embeddings only")
         if self.relative_positions and self.cell_encoder != "transformer":
             raise ConfigError("relative_positions: only the transformer cell encoder has them")
-        if self.hint_aggregation not in ("lstm", "transformer"):
+        if self.hint_aggregation not in ("joined", "lstm", "transformer"):
             raise ConfigError(
-                f"hint_aggregation: {self.hint_aggregation!r} is not lstm or transformer"
+                f"hint_aggregation: {self.hint_aggregation!r} is not joined, lstm or transformer"
             )
         if self.hint_aggregation != "lstm" and self.text_encoder != "lstm":
             raise ConfigError("hint_aggregation: only the lstm text encoder has it")

@@ -212,7 +212,8 @@ class Localizer:
         self.calibration_problem = calibration_problem
         self.coarse, self.coarse_text = coarse, coarse_text
         self.fine, self.fine_text = fine, fine_text
-        if coarse_text.kind == "lstm":
+        # (a joined description is read whole: there are no hint states to keep)
+        if coarse_text.kind == "lstm" and coarse.text.aggregation != "joined":
             self.coarse_text = HintStates(coarse.text, coarse_text.vocabulary, device)
         if fine_text is not None and fine_text.kind == "lstm":
             self.fine_text = HintStates(fine.text, fine_text.vocabulary, device)

@@ -17,8 +17,8 @@ import torch.nn.functional as F
 from torch import nn
 
 from text2pos.config import CoarseModelConfig
-from text2pos.models.instance import InstanceEncoder
-from text2pos.models.layers import mlp, transformer
+from text2pos.models.instance import InstanceEncoder, PublishedInstanceEncoder
+from text2pos.models.layers import batchnorm_mlp, mlp, scatter_rows, transformer
 from text2pos.models.ops import gather, knn
 from text2pos.models.text import LSTMTextEncoder, SentenceHintEncoder
 
@@ -50,6 +50,32 @@ class EdgeConvCellEncoder(nn.Module):
         h = own[:, :, None] + gather(F.linear(x, w_offset), idx)  # (B, N, k, D)
         h = self.edge[1:](h)
         h = h.masked_fill(~real[..., None], float("-inf")).max(dim=2).values
+        h = h.masked_fill(~mask[..., None], float("-inf")).max(dim=1).values
+        return self.out(h)
+
+
+class PublishedEdgeConvCellEncoder(nn.Module):
+    """The published Text2Pos code's cell encoder: one EdgeConv (the k nearest objects in
+    embedding space, itself included; max over them) whose MLP on [x_i, x_j - x_i] has
+    BatchNorm and ReLU after both layers, max pooling over the cell's objects, then two
+    more such layers. BatchNorm sees the edges of real objects only."""
+
+    def __init__(self, dim: int, k: int = 8) -> None:
+        super().__init__()
+        self.k = k
+        self.edge = batchnorm_mlp([2 * dim, dim, dim])
+        self.out = batchnorm_mlp([dim, dim, dim])
+
+    def forward(
+        self, x: torch.Tensor, mask: torch.Tensor, center: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """x (B, N, D) instance embeddings, mask (B, N) True for real instances -> (B, D)
+        (``center`` is not read)."""
+        idx = knn(x, self.k, mask)  # (B, N, k)
+        real = torch.gather(mask, 1, idx.flatten(1)).view_as(idx) & mask[..., None]
+        own = x[:, :, None].expand(-1, -1, idx.shape[-1], -1)
+        edges = torch.cat([own, gather(x, idx) - own], dim=-1)[real]  # (E, 2D)
+        h = scatter_rows(self.edge(edges), real, float("-inf")).max(dim=2).values
         h = h.masked_fill(~mask[..., None], float("-inf")).max(dim=1).values
         return self.out(h)
 
@@ -122,13 +148,17 @@ class CoarseModel(nn.Module):
     def __init__(self, conf: CoarseModelConfig, vocabulary_size: int, feature_dim: int) -> None:
         super().__init__()
         self.conf = conf
-        self.instances = InstanceEncoder(feature_dim, conf.dim, with_size=conf.size_embedding)
-        if conf.cell_encoder == "edgeconv":
-            self.cell = EdgeConvCellEncoder(conf.dim, conf.edgeconv_k)
+        if conf.published_layers:
+            self.instances = PublishedInstanceEncoder(feature_dim, conf.dim)
+            self.cell = PublishedEdgeConvCellEncoder(conf.dim, conf.edgeconv_k)
         else:
-            self.cell = TransformerCellEncoder(
-                conf.dim, conf.layers, relative_positions=conf.relative_positions
-            )
+            self.instances = InstanceEncoder(feature_dim, conf.dim, with_size=conf.size_embedding)
+            if conf.cell_encoder == "edgeconv":
+                self.cell = EdgeConvCellEncoder(conf.dim, conf.edgeconv_k)
+            else:
+                self.cell = TransformerCellEncoder(
+                    conf.dim, conf.layers, relative_positions=conf.relative_positions
+                )
         if conf.text_encoder == "lstm":
             self.text = LSTMTextEncoder(
                 vocabulary_size, conf.dim, conf.hint_aggregation, conf.layers
@@ -155,7 +185,10 @@ class CoarseModel(nn.Module):
 
     def encode_cells(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         """Cells: the inputs of ``InstanceEncoder`` and ``mask`` (B, N) -> (B, dim), unit norm."""
-        cells = self.cell(self.instances(batch), batch["mask"], batch["center"])
+        instances = self.instances(batch)
+        if self.conf.published_layers:  # the published code's unit object embeddings
+            instances = F.normalize(instances, dim=-1)
+        cells = self.cell(instances, batch["mask"], batch["center"])
         return F.normalize(cells, dim=-1)
 
     def encode_text(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:

@@ -4,9 +4,10 @@ projection MLP into one embedding per in-cell instance."""
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
-from text2pos.models.layers import mlp
+from text2pos.models.layers import batchnorm_mlp, mlp, scatter_rows
 
 
 class InstanceEncoder(nn.Module):
@@ -45,3 +46,31 @@ class InstanceEncoder(nn.Module):
                 self.size(torch.cat([batch["log_size"], batch["log_count"][..., None]], -1))
             )
         return self.project(torch.cat(parts, dim=-1))
+
+
+class PublishedInstanceEncoder(nn.Module):
+    """The published Text2Pos code's object encoder: the PointNet++ features through one
+    layer, colour and position each through two (64 wide, then ``dim``), every layer
+    with BatchNorm and ReLU; each of the three normalised to unit length, concatenated and
+    merged by one more such layer. Padding rows stay zero."""
+
+    def __init__(self, feature_dim: int, dim: int) -> None:
+        super().__init__()
+        self.semantic = batchnorm_mlp([feature_dim, dim])
+        self.color = batchnorm_mlp([3, 64, dim])
+        self.position = batchnorm_mlp([3, 64, dim])
+        self.merge = batchnorm_mlp([3 * dim, dim])
+
+    def forward(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Inputs as ``InstanceEncoder``'s and ``mask`` (B, N), True for real instances.
+        Returns (B, N, dim) instance embeddings (zero on padding rows)."""
+        mask = batch["mask"]
+        parts = [
+            F.normalize(branch(batch[key][mask].float()), dim=-1)
+            for branch, key in (
+                (self.semantic, "features"),
+                (self.color, "rgb"),
+                (self.position, "center"),
+            )
+        ]
+        return scatter_rows(self.merge(torch.cat(parts, dim=-1)), mask)

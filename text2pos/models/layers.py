@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import torch
 from torch import nn
 
 
@@ -24,3 +25,21 @@ def transformer(dim: int, layers: int, heads: int = 4) -> nn.TransformerEncoder:
         dim, heads, 2 * dim, dropout=0.0, batch_first=True, norm_first=True
     )
     return nn.TransformerEncoder(layer, layers, norm=nn.LayerNorm(dim), enable_nested_tensor=False)
+
+
+def batchnorm_mlp(dims: list[int]) -> nn.Sequential:
+    """The published Text2Pos code's MLP: every linear layer followed by BatchNorm and a
+    ReLU, the last one too. Run it on the rows of real objects only (``x[mask]``, then
+    ``scatter_rows``): padding rows would enter the batch statistics."""
+    layers: list[nn.Module] = []
+    for i in range(len(dims) - 1):
+        layers += [nn.Linear(dims[i], dims[i + 1]), nn.BatchNorm1d(dims[i + 1]), nn.ReLU()]
+    return nn.Sequential(*layers)
+
+
+def scatter_rows(rows: torch.Tensor, mask: torch.Tensor, fill: float = 0.0) -> torch.Tensor:
+    """The rows (R, C) computed for the True entries of ``mask`` (...), placed back:
+    (..., C), ``fill`` where ``mask`` is False."""
+    out = rows.new_full((*mask.shape, rows.shape[-1]), fill)
+    out[mask] = rows
+    return out

@@ -12,7 +12,8 @@ from torch.nn.utils.rnn import pack_padded_sequence
 
 from text2pos.models.layers import transformer
 
-PAD, UNK = "<pad>", "<unk>"
+PAD, UNK, PERIOD = "<pad>", "<unk>", "."
+PERIOD_ID = 2  # the vocabulary's third word, after PAD and UNK
 
 
 def tokenize(text: str) -> list[str]:
@@ -22,9 +23,11 @@ def tokenize(text: str) -> list[str]:
 
 
 def build_vocabulary(sentences: list[str]) -> list[str]:
-    """``[PAD, UNK, words...]``, words sorted, so the same hints give the same vocabulary."""
-    words = sorted({w for s in sentences for w in tokenize(s)})
-    return [PAD, UNK, *words]
+    """``[PAD, UNK, PERIOD, words...]``, words sorted, so the same hints give the same
+    vocabulary (the full stop sorts before every word, so it was third before it was fixed
+    there)."""
+    words = sorted({w for s in sentences for w in tokenize(s)} - {PERIOD})
+    return [PAD, UNK, PERIOD, *words]
 
 
 def encode_tokens(sentences: list[str], vocabulary: list[str], length: int = 16) -> torch.Tensor:
@@ -39,12 +42,17 @@ def encode_tokens(sentences: list[str], vocabulary: list[str], length: int = 16)
 
 
 class LSTMTextEncoder(nn.Module):
-    """The paper's text branch: each hint's words through a bidirectional LSTM, then the
-    hints of a description through a second bidirectional LSTM, or (``aggregation=
-    "transformer"``) through self-attention over the hints and max pooling, as later
-    methods do (Text2Loc's hierarchical transformer). Without ``describe`` (the fine
-    model's, which reads each hint on its own) there is no description, nor the layers
-    that make it."""
+    """Word embeddings and bidirectional LSTMs. ``aggregation`` says how a description is
+    made of its hints:
+    - ``"joined"`` (the published Text2Pos code): the hints' words joined into one
+      sequence (full stops left out) through one bidirectional LSTM; the description is
+      the mean of its last forward and backward states;
+    - ``"lstm"``: each hint's words through the word LSTM, then the hints through a second
+      bidirectional LSTM and a linear layer;
+    - ``"transformer"``: the word LSTM's hints through self-attention and max pooling, as
+      later methods do (Text2Loc's hierarchical transformer).
+    Without ``describe`` (the fine model's, which reads each hint on its own) there is no
+    description, nor the layers that make it."""
 
     def __init__(
         self,
@@ -58,6 +66,9 @@ class LSTMTextEncoder(nn.Module):
         self.embed = nn.Embedding(vocabulary_size, dim, padding_idx=0)
         self.word_lstm = nn.LSTM(dim, dim, batch_first=True, bidirectional=True)
         self.aggregation = aggregation if describe else None
+        if self.aggregation == "joined":
+            self.out = None
+            return
         if self.aggregation == "lstm":
             self.hint_lstm = nn.LSTM(2 * dim, dim, batch_first=True, bidirectional=True)
         elif self.aggregation == "transformer":
@@ -88,10 +99,30 @@ class LSTMTextEncoder(nn.Module):
             states.append(torch.cat([state[0], state[1]], dim=-1))
         return torch.cat(states)[torch.cat(rows).argsort()]
 
+    def encode_joined(self, tokens: torch.Tensor) -> torch.Tensor:
+        """Descriptions (B, dim) of ``tokens`` (B, H, L): the words of all H hints in order,
+        without padding or full stops, through the word LSTM; the mean of its last forward
+        and backward states."""
+        b, h, length = tokens.shape
+        words = tokens.reshape(b, h * length)
+        keep = (words != 0) & (words != PERIOD_ID)
+        lengths = keep.sum(-1).clamp(min=1)
+        # the kept words of each row moved to its front, in order (a stable sort of ~keep)
+        order = torch.sort((~keep).to(torch.int8), dim=-1, stable=True).indices
+        joined = torch.gather(words * keep, 1, order)[:, : int(lengths.max())]
+        packed = pack_padded_sequence(
+            self.embed(joined), lengths.cpu(), batch_first=True, enforce_sorted=False
+        )
+        _, (state, _) = self.word_lstm(packed)
+        return state.mean(dim=0)
+
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        """Inputs: ``tokens`` (B, H, L) word ids (0 = padding), or ``hint_states``
-        (B, H, 2 * dim), the hints already through ``encode_hints``.
-        Returns: ``hints`` (B, H, dim) and, with ``describe``, ``description`` (B, dim)."""
+        """Inputs: ``tokens`` (B, H, L) word ids (0 = padding), or (not for ``"joined"``)
+        ``hint_states`` (B, H, 2 * dim), the hints already through ``encode_hints``.
+        Returns: ``hints`` (B, H, dim) (not for ``"joined"``) and, with ``describe``,
+        ``description`` (B, dim)."""
+        if self.aggregation == "joined":
+            return {"description": self.encode_joined(batch["tokens"])}
         if "hint_states" in batch:
             hint = batch["hint_states"]
         else:
