@@ -49,8 +49,9 @@ def test_demo_prints_the_measured_range():
     from text2pos import config, demo
 
     spread = json.loads((BENCHMARKS / "results" / "demo_spread.json").read_text())
-    # the runs are of the schedule the demo trains with
-    assert spread["schedule"] == config.to_dict(demo.DemoSchedule())
+    # the runs are of the schedule the demo trains with (fields added since take their
+    # defaults, which leave the training as it was)
+    assert config.from_dict(demo.DemoSchedule, spread["schedule"]) == demo.DemoSchedule()
     for k, s in spread["recall_within_5m"].items():
         low, high = demo.EXPECTED_RECALL[k]
         assert low == math.floor(s["min"] * 100) / 100, k
