@@ -163,11 +163,20 @@ def test_learning_rate_schedule_warms_up_and_decays_to_zero() -> None:
         ({"relative_positions": True}, "only the transformer cell encoder"),
         ({"hint_aggregation": "gru"}, "is not joined, lstm or transformer"),
         ({"text_encoder": "sentence", "hint_aggregation": "transformer"}, "only the lstm text"),
+        ({"published_layers": True, "cell_encoder": "transformer"}, "EdgeConv without size"),
     ],
 )
 def test_coarse_model_options_that_do_not_fit_are_refused(model, message):
     with pytest.raises(ConfigError, match=message):
         config.replace(config.COARSE_PRESETS["best"], model=model)
+
+
+@pytest.mark.parametrize(
+    "model", [{"kind": "regressor"}, {"text_encoder": "sentence"}, {"size_embedding": True}]
+)
+def test_published_fine_layers_need_the_matcher_and_the_lstm(model):
+    with pytest.raises(ConfigError, match="published_layers"):
+        config.replace(config.FINE_PRESETS["paper"], model={**model, "published_layers": True})
 
 
 def test_free_omit_color_is_a_share():

@@ -1,7 +1,13 @@
 import pytest
 import torch
 
-from text2pos.models.fine import HintMatcher, HintRegressor, log_sinkhorn, matching_loss
+from text2pos.models.fine import (
+    HintMatcher,
+    HintRegressor,
+    PublishedHintMatcher,
+    log_sinkhorn,
+    matching_loss,
+)
 
 
 def masks(m_valid, n_valid, m, n):
@@ -109,6 +115,38 @@ def test_matcher_outputs_and_padding():
     assert model.dustbin.grad is not None
 
 
+def test_published_matcher_size_outputs_and_padding():
+    # 6 self- and 6 cross-attention layers at 128 dimensions: 1.98 M parameters, as published
+    layers = PublishedHintMatcher(128, layers=6).layers
+    assert len(layers) == 12 and sum(p.numel() for p in layers.parameters()) == 1_982_976
+    torch.manual_seed(0)
+    model = PublishedHintMatcher(32, layers=2)
+    data = fine_inputs()
+    padded = {k: v.clone() for k, v in data.items()}
+    padded["objects"][1, 7:] = 50.0
+    padded["centers"][1, 7:] = -3.0
+    padded["hints"][1, 5] = -20.0
+    for mode in (model.train, model.eval):  # BatchNorm's batch statistics skip padding too
+        mode()
+        out = model(data)
+        assert out["log_assignment"].shape == (2, 7, 17) and out["position"].shape == (2, 2)
+        assert (out["matches"][1, 5] == -1).item() and (out["matches"][1] < 7).all()
+        torch.testing.assert_close(model(padded)["position"], out["position"])
+        # a match is mutual: the instance's best hint is the hint
+        probability = out["log_assignment"][:, :-1, :-1].exp()
+        for b, m in (out["matches"] >= 0).nonzero().tolist():
+            n = out["matches"][b, m]
+            assert probability[b, :, n].argmax().item() == m
+    loss = matching_loss(
+        out["log_assignment"],
+        torch.tensor([[0, 1, -1, 2, 3, 4], [0, -1, 1, 2, 3, -1]]),
+        data["hint_mask"],
+        data["object_mask"],
+    )
+    loss.backward()
+    assert model.dustbin.grad is not None
+
+
 def test_regressor_outputs_and_padding():
     model = HintRegressor(32).eval()
     data = fine_inputs()
@@ -167,13 +205,16 @@ def test_regressor_overfits_tiny_set(tiny_data, tiny_pointnet):
     assert error < 1.0 and error < 0.3 * centre_error
 
 
-@pytest.mark.parametrize("preset", ["paper", "best"])
-def test_fine_presets_train_end_to_end(preset, tiny_data, tiny_pointnet, tmp_path):
+@pytest.mark.parametrize(
+    "preset, model",
+    [("paper", {}), ("best", {}), ("paper", {"published_layers": True, "offset_weight": 5.0})],
+)
+def test_fine_presets_train_end_to_end(preset, model, tiny_data, tiny_pointnet, tmp_path):
     from text2pos import config
     from text2pos.models.fine import FineModel
     from text2pos.training import fine
 
-    conf = config.replace(config.FINE_PRESETS[preset], epochs=1)
+    conf = config.replace(config.FINE_PRESETS[preset], epochs=1, model=model)
     path = fine.main(conf, tiny_data, tiny_pointnet, tmp_path / "run")
     payload = torch.load(path, weights_only=True)
     assert payload["kind"] == "fine" and payload["config"] == config.to_dict(conf)
@@ -182,3 +223,17 @@ def test_fine_presets_train_end_to_end(preset, tiny_data, tiny_pointnet, tmp_pat
         conf.model, len(payload["extra"]["vocabulary"]), payload["extra"]["feature_dim"]
     )
     model.load_state_dict(payload["state_dict"])
+
+
+def test_published_hints_are_the_mean_of_the_lstm_states():
+    from text2pos.models.text import LSTMTextEncoder
+
+    torch.manual_seed(0)
+    encoder = LSTMTextEncoder(12, 8, describe=False, mean_states=True).eval()
+    assert encoder.out is None
+    tokens = torch.randint(3, 12, (2, 6, 5))
+    hints = encoder({"tokens": tokens})["hints"]
+    states = encoder.encode_hints(tokens.reshape(12, 5)).reshape(2, 6, 16)
+    torch.testing.assert_close(hints, (states[..., :8] + states[..., 8:]) / 2)
+    with pytest.raises(ValueError, match="mean_states"):
+        LSTMTextEncoder(12, 8, mean_states=True)

@@ -235,14 +235,15 @@ def test_file_digest_follows_the_content_when_a_file_is_replaced(tmp_path):
     assert file_digest(path) == hashlib.blake2b(b"other", digest_size=16).hexdigest()
 
 
-def test_joined_text_model_localizes(tiny_data, tiny_models, tmp_path):
-    # the published code's text branch reads a description whole: no hint states to keep
+def test_published_models_localize(tiny_data, tiny_models, tmp_path):
+    # the published code's models: the coarse text branch reads a description whole (no
+    # hint states to keep), the fine one each hint as the mean of its LSTM states
     import shutil
 
     import torch
 
     from text2pos import config
-    from text2pos.training import coarse
+    from text2pos.training import coarse, fine
 
     pointnet = tiny_models[0].parent / "pointnet.pt"
     shutil.copy(pointnet, tmp_path / "pointnet.pt")
@@ -250,7 +251,11 @@ def test_joined_text_model_localizes(tiny_data, tiny_models, tmp_path):
         config.COARSE_PRESETS["paper"], epochs=1, model={"hint_aggregation": "joined"}
     )
     path = coarse.main(conf, tiny_data, tmp_path / "pointnet.pt", tmp_path)
-    joined = Localizer.load(tiny_data, path, tiny_models[1])
+    fine_conf = config.replace(
+        config.FINE_PRESETS["paper"], epochs=1, model={"published_layers": True, "blocks": 1}
+    )
+    fine_path = fine.main(fine_conf, tiny_data, tmp_path / "pointnet.pt", tmp_path)
+    joined = Localizer.load(tiny_data, path, fine_path)
     assert joined.coarse.text.aggregation == "joined"
     text = " ".join(str(h) for h in joined.database.desc_hints[0])
     answers = joined.localize(text, k=3)

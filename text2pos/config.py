@@ -361,12 +361,21 @@ class FineModelConfig:
     size_embedding: bool = False
     sentence_dim: int = 384
     offset_weight: float = 1.0  # matcher: weight of the translation MSE next to matching
+    # The published code's fine model (models/fine.py ``PublishedHintMatcher``): its object
+    # layers (as the coarse ``published_layers``), hints as the mean of the LSTM's states,
+    # ``blocks`` pairs of SuperGlue layers (it has 6), mutual matches, and the translation
+    # MSE over every hint (with ``offset_weight`` 5).
+    published_layers: bool = False
 
     def __post_init__(self) -> None:
         if self.kind not in ("matcher", "regressor"):
             raise ConfigError(f"kind: {self.kind!r} is not matcher or regressor")
         if self.text_encoder not in ("lstm", "sentence"):
             raise ConfigError(f"text_encoder: {self.text_encoder!r} is not lstm or sentence")
+        if self.published_layers and (
+            self.kind != "matcher" or self.text_encoder != "lstm" or self.size_embedding
+        ):
+            raise ConfigError("published_layers: the matcher with the LSTM text encoder only")
 
 
 @dataclass(frozen=True)

@@ -17,11 +17,12 @@ instances and an MLP regresses the position directly.
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from text2pos.config import FineModelConfig
-from text2pos.models.instance import InstanceEncoder
-from text2pos.models.layers import mlp
+from text2pos.models.instance import InstanceEncoder, PublishedInstanceEncoder
+from text2pos.models.layers import mlp, scatter_rows
 from text2pos.models.text import LSTMTextEncoder, SentenceHintEncoder
 
 NEG = -1e9  # a finite -inf, so that masked rows and columns give no NaN
@@ -163,6 +164,84 @@ class HintMatcher(nn.Module):
         }
 
 
+class AttentionalPropagation(nn.Module):
+    """SuperGlue's layer, as the published Text2Pos code has it: multi-head attention of
+    ``x`` to ``source``, then an MLP (linear, BatchNorm, ReLU, linear) on [x, message]
+    whose output is added to ``x``. BatchNorm sees the real rows of ``x`` only."""
+
+    def __init__(self, dim: int, heads: int = 4) -> None:
+        super().__init__()
+        self.attention = nn.MultiheadAttention(dim, heads, batch_first=True)
+        self.mlp = nn.Sequential(
+            nn.Linear(2 * dim, 2 * dim), nn.BatchNorm1d(2 * dim), nn.ReLU(), nn.Linear(2 * dim, dim)
+        )
+        nn.init.zeros_(self.mlp[-1].bias)
+
+    def forward(self, x, source, x_mask, source_mask):
+        """x (B, M, D), source (B, N, D), masks (B, M), (B, N) -> x updated (B, M, D)."""
+        message = self.attention(x, source, source, key_padding_mask=~source_mask)[0]
+        delta = self.mlp(torch.cat([x, message], dim=-1)[x_mask])
+        return x + scatter_rows(delta, x_mask)
+
+
+class PublishedHintMatcher(nn.Module):
+    """The published Text2Pos code's fine model: ``layers`` pairs of SuperGlue layers,
+    self-attention then cross-attention, each layer's weights shared by the hints and the
+    instances; a final projection; scores through log-space Sinkhorn with a learned
+    dustbin; a hint matched to an instance when each is the other's best and the
+    assignment exceeds ``threshold``; the translation from an instance's centre to the
+    position regressed by a small MLP from the hint's own (normalised) encoding."""
+
+    def __init__(
+        self, dim: int, layers: int = 6, sinkhorn_iterations: int = 50, threshold: float = 0.2
+    ) -> None:
+        super().__init__()
+        self.layers = nn.ModuleList([AttentionalPropagation(dim) for _ in range(2 * layers)])
+        self.final_projection = nn.Linear(dim, dim)
+        self.dustbin = nn.Parameter(torch.tensor(1.0))
+        self.translation = mlp([dim, dim // 2, 2], last_activation=False)
+        self.iterations, self.threshold, self.dim = sinkhorn_iterations, threshold, dim
+
+    def forward(self, data: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Inputs and outputs as ``HintMatcher``'s."""
+        hints, objects = data["hints"], data["objects"]
+        hint_mask, object_mask = data["hint_mask"], data["object_mask"]
+        for i, layer in enumerate(self.layers):
+            if i % 2 == 0:  # self-attention
+                hints, objects = (
+                    layer(hints, hints, hint_mask, hint_mask),
+                    layer(objects, objects, object_mask, object_mask),
+                )
+            else:  # cross-attention
+                hints, objects = (
+                    layer(hints, objects, hint_mask, object_mask),
+                    layer(objects, hints, object_mask, hint_mask),
+                )
+        hints, objects = self.final_projection(hints), self.final_projection(objects)
+        scores = torch.einsum("bmd,bnd->bmn", hints, objects) / self.dim**0.5
+        log_assignment = log_sinkhorn(scores, self.dustbin, hint_mask, object_mask, self.iterations)
+        probability = log_assignment[:, :-1, :-1].exp()
+        confidence, best = probability.max(dim=-1)
+        best_hint = probability.max(dim=1).indices  # (B, N)
+        mutual = torch.gather(best_hint, 1, best) == torch.arange(best.shape[1], device=best.device)
+        matched = mutual & (confidence > self.threshold) & hint_mask
+        matches = torch.where(matched, best, torch.full_like(best, -1))
+        translation = self.translation(data["hints"])
+        centers = torch.gather(data["centers"], 1, best[..., None].expand(-1, -1, 2))
+        estimates = (centers + translation) * matched[..., None]
+        count = matched.sum(-1, keepdim=True)
+        position = torch.where(
+            count > 0, estimates.sum(1) / count.clamp(min=1), torch.full_like(estimates[:, 0], 0.5)
+        )
+        return {
+            "log_assignment": log_assignment,
+            "matches": matches,
+            "confidence": confidence,
+            "translation": translation,
+            "position": position,
+        }
+
+
 def matching_loss(
     log_assignment: torch.Tensor,
     gt_matches: torch.Tensor,
@@ -215,12 +294,21 @@ class FineModel(nn.Module):
     def __init__(self, conf: FineModelConfig, vocabulary_size: int, feature_dim: int) -> None:
         super().__init__()
         self.conf = conf
-        self.instances = InstanceEncoder(feature_dim, conf.dim, with_size=conf.size_embedding)
+        if conf.published_layers:
+            self.instances = PublishedInstanceEncoder(feature_dim, conf.dim)
+        else:
+            self.instances = InstanceEncoder(feature_dim, conf.dim, with_size=conf.size_embedding)
         if conf.text_encoder == "lstm":
-            self.text = LSTMTextEncoder(vocabulary_size, conf.dim, describe=False)
+            self.text = LSTMTextEncoder(
+                vocabulary_size, conf.dim, describe=False, mean_states=conf.published_layers
+            )
         else:
             self.text = SentenceHintEncoder(conf.sentence_dim, conf.dim, describe=False)
-        if conf.kind == "matcher":
+        if conf.published_layers:
+            self.head = PublishedHintMatcher(
+                conf.dim, conf.blocks, conf.sinkhorn_iterations, conf.threshold
+            )
+        elif conf.kind == "matcher":
             self.head = HintMatcher(conf.dim, conf.blocks, conf.sinkhorn_iterations, conf.threshold)
         else:
             self.head = HintRegressor(conf.dim, conf.blocks)
@@ -235,10 +323,13 @@ class FineModel(nn.Module):
         ``HintRegressor``) and ``hint_mask`` (B, H), True for the real hints (all of them:
         every description of a batch has H hints)."""
         hints = self.text(text)["hints"].repeat_interleave(repeats, dim=0)
+        objects = self.instances(cells)
+        if self.conf.published_layers:  # the published code's unit hint and object embeddings
+            hints, objects = F.normalize(hints, dim=-1), F.normalize(objects, dim=-1)
         data = {
             "hints": hints,
             "hint_mask": torch.ones(hints.shape[:2], dtype=torch.bool, device=hints.device),
-            "objects": self.instances(cells),
+            "objects": objects,
             "object_mask": cells["mask"],
             "centers": cells["center"][..., :2],
         }
@@ -258,10 +349,13 @@ class FineModel(nn.Module):
 
         ``object_mask`` (B, N) the cells' real instances; ``matches`` (B, H) each hint's
         instance (-1: unmatched); ``pose`` (B, 2) and ``offsets`` (B, H, 2) (pose minus the
-        matched instance's centre) in the cell frame."""
+        matched instance's centre; with ``published_layers``, of every hint: minus the hinted
+        object's centre for a hint without a match) in the cell frame."""
         if self.conf.kind == "regressor":
             return ((outputs["position"] - pose) ** 2).sum(-1).mean()
         loss = matching_loss(outputs["log_assignment"], matches, outputs["hint_mask"], object_mask)
+        if self.conf.published_layers:  # the mean squared error of every hint's translation
+            return loss + self.conf.offset_weight * ((outputs["translation"] - offsets) ** 2).mean()
         matched = matches >= 0
         if matched.any():
             translation_error = ((outputs["translation"] - offsets) ** 2).sum(-1)[matched].mean()

@@ -52,7 +52,9 @@ class LSTMTextEncoder(nn.Module):
     - ``"transformer"``: the word LSTM's hints through self-attention and max pooling, as
       later methods do (Text2Loc's hierarchical transformer).
     Without ``describe`` (the fine model's, which reads each hint on its own) there is no
-    description, nor the layers that make it."""
+    description, nor the layers that make it; ``mean_states`` then gives each hint as the
+    mean of its last forward and backward states (the published fine model) instead of
+    through a linear layer."""
 
     def __init__(
         self,
@@ -61,6 +63,7 @@ class LSTMTextEncoder(nn.Module):
         aggregation: str = "lstm",
         layers: int = 2,
         describe: bool = True,
+        mean_states: bool = False,
     ) -> None:
         super().__init__()
         self.embed = nn.Embedding(vocabulary_size, dim, padding_idx=0)
@@ -74,8 +77,16 @@ class LSTMTextEncoder(nn.Module):
         elif self.aggregation == "transformer":
             self.hint_inp = nn.Linear(2 * dim, dim)
             self.hint_transformer = transformer(dim, layers)
+        if mean_states and describe:
+            raise ValueError("mean_states: for hints read on their own (describe=False)")
+        # the hints as the mean of the word LSTM's last states (the published fine model),
+        # or through a linear layer
         self.out = (
-            nn.Linear(dim, dim) if self.aggregation == "transformer" else nn.Linear(2 * dim, dim)
+            None
+            if mean_states
+            else nn.Linear(dim, dim)
+            if self.aggregation == "transformer"
+            else nn.Linear(2 * dim, dim)
         )
 
     def encode_hints(self, tokens: torch.Tensor) -> torch.Tensor:
@@ -134,6 +145,8 @@ class LSTMTextEncoder(nn.Module):
             )
             hint = self.encode_hints(distinct)[inverse].reshape(b, h, -1)
         if self.aggregation is None:
+            if self.out is None:
+                return {"hints": hint.unflatten(-1, (2, -1)).mean(dim=-2)}
             return {"hints": self.out(hint)}
         if self.aggregation == "transformer":
             hints = self.hint_transformer(self.hint_inp(hint))

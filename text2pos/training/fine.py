@@ -133,7 +133,11 @@ def main(conf: FineConfig, data: Path, pointnet: Path, out: Path) -> Path:
         rows, matches, pose = fine_samples(train, d, conf.model.max_instances, rng)
         rotation = rng.integers(rotations, size=len(d)) if conf.augment else None
         hints = description_hints(train, d)
-        offsets = torch.from_numpy(train.desc_best_offset_center[d])
+        offsets = train.desc_best_offset_center[d]
+        if conf.model.published_layers:  # hints without a match: the hinted object's centre
+            unmatched = (matches < 0).numpy()
+            offsets = np.where(unmatched[..., None], train.desc_offset_center[d], offsets)
+        offsets = torch.from_numpy(offsets)
         if conf.min_hints:
             keep = augment.hint_subset(rng, len(d), len(hints[0]), conf.min_hints)
             hints = [[row[j] for j in picked] for row, picked in zip(hints, keep)]
