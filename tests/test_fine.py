@@ -93,6 +93,17 @@ def fine_inputs(b=2, m=6, n=16, d=32):
     }
 
 
+def assert_loss_reaches_the_dustbin(model, out, data):
+    loss = matching_loss(
+        out["log_assignment"],
+        torch.tensor([[0, 1, -1, 2, 3, 4], [0, -1, 1, 2, 3, -1]]),
+        data["hint_mask"],
+        data["object_mask"],
+    )
+    loss.backward()
+    assert model.dustbin.grad is not None
+
+
 def test_matcher_outputs_and_padding():
     model = HintMatcher(32).eval()
     data = fine_inputs()
@@ -105,14 +116,7 @@ def test_matcher_outputs_and_padding():
     padded["objects"][1, 7:] = 50.0
     padded["centers"][1, 7:] = -3.0
     torch.testing.assert_close(model(padded)["position"], out["position"], atol=1e-4, rtol=1e-4)
-    loss = matching_loss(
-        out["log_assignment"],
-        torch.tensor([[0, 1, -1, 2, 3, 4], [0, -1, 1, 2, 3, -1]]),
-        data["hint_mask"],
-        data["object_mask"],
-    )
-    loss.backward()
-    assert model.dustbin.grad is not None
+    assert_loss_reaches_the_dustbin(model, out, data)
 
 
 def test_published_matcher_size_outputs_and_padding():
@@ -137,14 +141,7 @@ def test_published_matcher_size_outputs_and_padding():
         for b, m in (out["matches"] >= 0).nonzero().tolist():
             n = out["matches"][b, m]
             assert probability[b, :, n].argmax().item() == m
-    loss = matching_loss(
-        out["log_assignment"],
-        torch.tensor([[0, 1, -1, 2, 3, 4], [0, -1, 1, 2, 3, -1]]),
-        data["hint_mask"],
-        data["object_mask"],
-    )
-    loss.backward()
-    assert model.dustbin.grad is not None
+    assert_loss_reaches_the_dustbin(model, out, data)
 
 
 def test_regressor_outputs_and_padding():

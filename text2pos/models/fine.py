@@ -94,6 +94,42 @@ def _scaling_sinkhorn(
     return log_assignment.clamp_min(NEG).to(couplings.dtype)
 
 
+def place(
+    log_assignment: torch.Tensor,
+    data: dict[str, torch.Tensor],
+    translation: torch.Tensor,
+    threshold: float,
+    mutual: bool = False,
+) -> dict[str, torch.Tensor]:
+    """The matches and the position of a matcher's assignment: a real hint is matched to
+    its best instance when the assignment exceeds ``threshold`` (and, ``mutual``, the
+    instance's best hint is the hint); the position is the mean over the matched hints of
+    the instance's centre plus the hint's ``translation`` (B, M, 2), the cell's centre when
+    nothing matched. ``data`` holds ``hint_mask`` and ``centers`` (``HintMatcher``'s
+    inputs). Returns ``HintMatcher``'s outputs."""
+    probability = log_assignment[:, :-1, :-1].exp()
+    confidence, best = probability.max(dim=-1)
+    matched = (confidence > threshold) & data["hint_mask"]
+    if mutual:
+        best_hint = probability.max(dim=1).indices  # (B, N)
+        hints = torch.arange(best.shape[1], device=best.device)
+        matched &= torch.gather(best_hint, 1, best) == hints
+    matches = torch.where(matched, best, torch.full_like(best, -1))
+    centers = torch.gather(data["centers"], 1, best[..., None].expand(-1, -1, 2))
+    estimates = (centers + translation) * matched[..., None]
+    count = matched.sum(-1, keepdim=True)
+    position = torch.where(
+        count > 0, estimates.sum(1) / count.clamp(min=1), torch.full_like(estimates[:, 0], 0.5)
+    )
+    return {
+        "log_assignment": log_assignment,
+        "matches": matches,
+        "confidence": confidence,
+        "translation": translation,
+        "position": position,
+    }
+
+
 class AttentionBlock(nn.Module):
     """Self-attention within each set, then cross-attention between the sets (pre-norm)."""
 
@@ -144,24 +180,8 @@ class HintMatcher(nn.Module):
         log_assignment = log_sinkhorn(
             scores, self.dustbin, data["hint_mask"], data["object_mask"], self.iterations
         )
-        probability = log_assignment[:, :-1, :-1].exp()
-        confidence, best = probability.max(dim=-1)
-        matched = (confidence > self.threshold) & data["hint_mask"]
-        matches = torch.where(matched, best, torch.full_like(best, -1))
         translation = self.translation(data["hints"])
-        centers = torch.gather(data["centers"], 1, best[..., None].expand(-1, -1, 2))
-        estimates = (centers + translation) * matched[..., None]
-        count = matched.sum(-1, keepdim=True)
-        position = torch.where(
-            count > 0, estimates.sum(1) / count.clamp(min=1), torch.full_like(estimates[:, 0], 0.5)
-        )
-        return {
-            "log_assignment": log_assignment,
-            "matches": matches,
-            "confidence": confidence,
-            "translation": translation,
-            "position": position,
-        }
+        return place(log_assignment, data, translation, self.threshold)
 
 
 class AttentionalPropagation(nn.Module):
@@ -220,26 +240,8 @@ class PublishedHintMatcher(nn.Module):
         hints, objects = self.final_projection(hints), self.final_projection(objects)
         scores = torch.einsum("bmd,bnd->bmn", hints, objects) / self.dim**0.5
         log_assignment = log_sinkhorn(scores, self.dustbin, hint_mask, object_mask, self.iterations)
-        probability = log_assignment[:, :-1, :-1].exp()
-        confidence, best = probability.max(dim=-1)
-        best_hint = probability.max(dim=1).indices  # (B, N)
-        mutual = torch.gather(best_hint, 1, best) == torch.arange(best.shape[1], device=best.device)
-        matched = mutual & (confidence > self.threshold) & hint_mask
-        matches = torch.where(matched, best, torch.full_like(best, -1))
         translation = self.translation(data["hints"])
-        centers = torch.gather(data["centers"], 1, best[..., None].expand(-1, -1, 2))
-        estimates = (centers + translation) * matched[..., None]
-        count = matched.sum(-1, keepdim=True)
-        position = torch.where(
-            count > 0, estimates.sum(1) / count.clamp(min=1), torch.full_like(estimates[:, 0], 0.5)
-        )
-        return {
-            "log_assignment": log_assignment,
-            "matches": matches,
-            "confidence": confidence,
-            "translation": translation,
-            "position": position,
-        }
+        return place(log_assignment, data, translation, self.threshold, mutual=True)
 
 
 def matching_loss(

@@ -81,13 +81,12 @@ class LSTMTextEncoder(nn.Module):
             raise ValueError("mean_states: for hints read on their own (describe=False)")
         # the hints as the mean of the word LSTM's last states (the published fine model),
         # or through a linear layer
-        self.out = (
-            None
-            if mean_states
-            else nn.Linear(dim, dim)
-            if self.aggregation == "transformer"
-            else nn.Linear(2 * dim, dim)
-        )
+        if mean_states:
+            self.out = None
+        elif self.aggregation == "transformer":
+            self.out = nn.Linear(dim, dim)
+        else:
+            self.out = nn.Linear(2 * dim, dim)
 
     def encode_hints(self, tokens: torch.Tensor) -> torch.Tensor:
         """The word LSTM's final states (S, 2 * dim) of S hints, ``tokens`` (S, L)."""
