@@ -6,8 +6,9 @@ import numpy as np
 from tests.conftest import TINY_CITY
 from text2pos import config
 from text2pos.kitti360.reader import list_drives, read_drive
-from text2pos.labels import INSTANCE_CLASSES, LABEL_IDS
+from text2pos.labels import INSTANCE_CLASSES, LABEL_IDS, STUFF_CLASSES
 from text2pos.synth import generate
+from text2pos.synth.city import BOXED_CLASSES, box_labels
 
 
 def digest(root):
@@ -128,9 +129,71 @@ def test_parked_cars_leave_holes_low_down():
     assert set(np.unique(plain["semantic"][gone])) >= {LABEL_IDS["road"], LABEL_IDS["sidewalk"]}
 
 
+def test_box_labels_against_a_hand_made_scene():
+    # a 0.4 x 0.2 m post along x on a ground grid, a tree crown beside it and another pole
+    grid = np.stack(np.meshgrid(np.arange(-1.95, 2, 0.1), np.arange(-1.95, 2, 0.1)), -1)
+    ground = np.column_stack([grid.reshape(-1, 2), np.zeros(grid.size // 2)])
+    post = np.array([[x, y, z] for x in (-0.2, 0.2) for y in (-0.1, 0.1) for z in (0.0, 3.0)])
+    leaves = np.array([[0.0, 0.5, 2.0], [0.0, 1.5, 2.0], [0.0, 0.0, 3.2]])
+    other = np.array([[0.35, 0.0, 1.0]])
+    xyz = np.concatenate([ground, post, leaves, other])
+    road, veg, pole = LABEL_IDS["road"], LABEL_IDS["vegetation"], LABEL_IDS["pole"]
+    semantic = np.concatenate(
+        [np.full(len(ground), road), np.full(8, pole), np.full(3, veg), [pole]]
+    ).astype(np.int32)
+    instance = np.concatenate(
+        [semantic[: len(ground)] * 1000, np.full(8, pole * 1000 + 1), [veg * 1000] * 3, [0]]
+    ).astype(np.int32)
+    instance[-1] = pole * 1000 + 2
+    before = (semantic.copy(), instance.copy())
+    new_semantic, new_instance = box_labels(xyz, semantic, instance, 0.3)
+    assert np.array_equal(semantic, before[0]) and np.array_equal(instance, before[1])
+    # naive: inside |x| <= 0.5, |y| <= 0.4, -0.3 <= z <= 3.3 (the other pole's own box is
+    # a point grown by 0.3 m, and it comes later, so it wins where the two overlap)
+    inside_first = (np.abs(xyz[:, 0]) <= 0.5 + 1e-9) & (np.abs(xyz[:, 1]) <= 0.4 + 1e-9)
+    inside_first &= (xyz[:, 2] >= -0.3) & (xyz[:, 2] <= 3.3)
+    inside_second = (np.abs(xyz[:, 0] - 0.35) <= 0.3 + 1e-9) & (np.abs(xyz[:, 1]) <= 0.3 + 1e-9)
+    inside_second &= (xyz[:, 2] >= 0.7) & (xyz[:, 2] <= 1.3)
+    stuff = np.arange(len(xyz)) < len(ground) + 8 + 3
+    stuff[len(ground) : len(ground) + 8] = False
+    expect = instance.copy()
+    expect[stuff & inside_first] = pole * 1000 + 1
+    expect[stuff & inside_second] = pole * 1000 + 2
+    assert np.array_equal(new_instance, expect)
+    assert np.array_equal(new_semantic, expect // 1000)
+    assert (new_instance[len(ground) + 8 : len(ground) + 10] == veg * 1000).all()
+    assert new_instance[len(ground) + 10] == pole * 1000 + 1  # leaves over the post's top
+
+
+def test_label_boxes_relabel_stuff_only():
+    plain, boxed = _district(), _district(label_box_margin_m=0.3)
+    for name in ("x", "y", "z", "red", "green", "blue", "confidence"):
+        assert np.array_equal(boxed[name], plain[name]), name
+    changed = boxed["instance"] != plain["instance"]
+    assert 0.0005 < changed.mean() < 0.05
+    stuff = [LABEL_IDS[name] for name in STUFF_CLASSES]
+    assert np.isin(plain["semantic"][changed], stuff).all()
+    assert np.isin(boxed["semantic"][changed], [LABEL_IDS[n] for n in BOXED_CLASSES]).all()
+    assert np.array_equal(boxed["semantic"], boxed["instance"] // 1000)
+    # every relabelled point lies within the margin of its new object's extent
+    for object_id in np.unique(boxed["instance"][changed])[:50]:
+        own = plain["instance"] == object_id
+        taken = changed & (boxed["instance"] == object_id)
+        xy = np.column_stack([plain["x"], plain["y"]])
+        # a box corner is at most sqrt(2) x (the farthest own point + the margin) away
+        reach = (np.linalg.norm(xy[own] - xy[own].mean(0), axis=1).max() + 0.3) * 2**0.5
+        assert (np.linalg.norm(xy[taken] - xy[own].mean(0), axis=1) <= reach + 1e-3).all()
+        assert (plain["z"][taken] >= plain["z"][own].min() - 0.3 - 1e-3).all()
+
+
 def test_realism_options_checked():
     import pytest
 
-    for bad in ({"house_width_m": 2.0}, {"parked_car_share": 1.5}, {"lighting_sigma": -1}):
+    for bad in (
+        {"house_width_m": 2.0},
+        {"parked_car_share": 1.5},
+        {"lighting_sigma": -1},
+        {"label_box_margin_m": -0.1},
+    ):
         with pytest.raises(config.ConfigError):
             config.replace(TINY_CITY, **bad)

@@ -146,6 +146,10 @@ class SynthConfig:
     # so what a car hid from the scanner (the ground under it, the low part of the
     # sidewalk behind it) is a hole in the map.
     parked_car_share: float = 0.0
+    # KITTI-360 labels its accumulated scans with rough bounding primitives drawn around
+    # each object (Liao et al., KITTI-360, 2022): the ground, grass and leaves inside a
+    # pole's, sign's or bin's box, grown by this margin, take that object's label.
+    label_box_margin_m: float = 0.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -155,6 +159,8 @@ class SynthConfig:
             raise ConfigError("house_width_m: houses are at least 4 m wide (0: off)")
         if not 0.0 <= self.parked_car_share <= 1.0:
             raise ConfigError(f"parked_car_share: {self.parked_car_share} is not in [0, 1]")
+        if not 0.0 <= self.label_box_margin_m <= 2.0:
+            raise ConfigError(f"label_box_margin_m: {self.label_box_margin_m} is not in [0, 2]")
 
 
 # Every realism option on (docs/dataset.md, "A city as hard as KITTI-360").

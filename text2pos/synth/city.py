@@ -13,7 +13,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from text2pos.config import SynthConfig
-from text2pos.labels import LABEL_IDS
+from text2pos.labels import LABEL_IDS, STUFF_CLASSES
 from text2pos.synth.streets import Streets
 
 # Base colours (RGB 0-255); each object jitters its own, each point adds noise.
@@ -503,6 +503,63 @@ def hidden_by_cars(xyz: np.ndarray, ground_z: float, cars: np.ndarray) -> np.nda
         behind = (np.abs(along) < 2.0) & (across >= 0.95) & (across < 2.45) & (z[near] < 0.3)
         hidden[near[under | behind]] = True
     return hidden
+
+
+# Objects KITTI-360 annotates with a box (cuboid) primitive: the small instance classes.
+BOXED_CLASSES = (
+    "pole",
+    "traffic light",
+    "traffic sign",
+    "stop",
+    "smallpole",
+    "lamp",
+    "trash bin",
+    "vending machine",
+    "box",
+)
+
+
+def box_labels(
+    xyz: np.ndarray, semantic: np.ndarray, instance: np.ndarray, margin: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Labels as rough box primitives give them: for each object of ``BOXED_CLASSES``, the
+    stuff points (ground, vegetation, walls...) inside its box take its semantic and
+    instance. The box is the object's points' oriented bounding box in the ground plane
+    (along their principal axes) and in height, grown by ``margin`` on every side. Points
+    of other instances keep theirs; where boxes overlap, the later instance id wins.
+    Returns new (semantic, instance) arrays; the inputs are not changed."""
+    semantic, instance = semantic.copy(), instance.copy()
+    boxed = np.isin(semantic, [LABEL_IDS[name] for name in BOXED_CLASSES])
+    ids = np.unique(instance[boxed])
+    if not len(ids):
+        return semantic, instance
+    stuff_index = np.flatnonzero(np.isin(semantic, [LABEL_IDS[name] for name in STUFF_CLASSES]))
+    tree = cKDTree(xyz[stuff_index, :2])
+    order = np.argsort(instance, kind="stable")
+    starts = np.searchsorted(instance[order], ids)
+    stops = np.searchsorted(instance[order], ids, side="right")
+    for object_id, start, stop in zip(ids, starts, stops):
+        own = xyz[order[start:stop]]
+        center = own[:, :2].mean(0)
+        d = own[:, :2] - center
+        _, axes = np.linalg.eigh(d.T @ d)
+        along = d @ axes
+        low, high = along.min(0) - margin, along.max(0) + margin
+        radius = float(np.linalg.norm(np.maximum(np.abs(low), np.abs(high))))
+        near = stuff_index[tree.query_ball_point(center, radius)]
+        if not len(near):
+            continue
+        local = (xyz[near, :2] - center) @ axes
+        z = xyz[near, 2]
+        inside = (
+            (local >= low).all(1)
+            & (local <= high).all(1)
+            & (z >= own[:, 2].min() - margin)
+            & (z <= own[:, 2].max() + margin)
+        )
+        semantic[near[inside]] = object_id // 1000
+        instance[near[inside]] = object_id
+    return semantic, instance
 
 
 def _boundary(points: PointSet, rng, sub, offset, style: Style, density) -> None:

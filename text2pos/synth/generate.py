@@ -27,6 +27,7 @@ from text2pos.kitti360.reader import POSES_DIR, SEMANTICS_DIR
 from text2pos.synth.city import (
     REALISM_STREAMS,
     PointSet,
+    box_labels,
     build_junctions,
     build_street,
     hidden_by_cars,
@@ -68,6 +69,10 @@ def district(conf: SynthConfig, index: int, length_m: float) -> tuple[np.ndarray
             conf.parked_car_share,
         )
         seen = ~hidden_by_cars(xyz, 0.0, cars)
+    if conf.label_box_margin_m > 0:  # labelled in the map as it was scanned
+        semantic[seen], instance[seen] = box_labels(
+            xyz[seen], semantic[seen], instance[seen], conf.label_box_margin_m
+        )
     # Districts sit at different places of one world frame, as KITTI-360's drives do.
     origin = np.array([1000.0 + 4000.0 * index, 2000.0, 110.0])
     xyz = xyz + origin
