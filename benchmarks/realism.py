@@ -26,6 +26,7 @@ from text2pos.dataset.schema import Scene, read_splits
 from text2pos.dataset.stats import description_stats
 from text2pos.evaluation import evaluate
 from text2pos.io import read_json
+from text2pos.models.checkpoint import load_checkpoint
 from text2pos.synth import generate
 from text2pos.training import coarse, fine, pretrain
 
@@ -117,7 +118,9 @@ def run_one(
         fine_path = fine.main(
             config.replace(config.FINE_PRESETS["paper"], seed=seed), data, pointnet, run
         )
-    out = {}
+    # how easily the objects' shapes tell their classes apart (the paper gives no figure)
+    pointnet_metrics = load_checkpoint(pointnet, "pointnet")["metrics"]["val"]
+    out = {"pointnet_val_accuracy": float(pointnet_metrics["accuracy"])}
     for split in ("test", "val"):
         conf = config.replace(config.EvaluateConfig(), ablations=True, seed=seed)
         summary = read_json(
@@ -219,6 +222,8 @@ def show(results: dict) -> None:
     if mean.get("val_matching"):
         m = mean["val_matching"]
         print(f"    matching P/R {m['precision']:.2f}/{m['recall']:.2f} (paper 0.78/0.76)")
+    if "pointnet_val_accuracy" in mean:
+        print(f"  PointNet++ class accuracy on val objects {mean['pointnet_val_accuracy']:.2f}")
 
 
 def main() -> None:

@@ -239,6 +239,7 @@ REALISM_CITIES = [
     ("realism_small_shared_materials.json", "`small` + `shared_materials`"),
     ("realism_small_lighting_sigma.json", "`small` + `lighting_sigma=0.2`"),
     ("realism_small_parked_car_share.json", "`small` + `parked_car_share=0.5`"),
+    ("realism_small_label_box_margin_m.json", "`small` + `label_box_margin_m=0.3`"),
     ("realism_kitti360-small.json", "`kitti360-small` (all five)"),
     ("realism_full.json", "`full`"),
     ("realism_kitti360.json", "`kitti360` (all five, the size of `full`)"),
@@ -328,7 +329,8 @@ def realism_paper() -> list[str]:
         row = [_beside(stage[n], paper["fine_stage"][n]) if n in stage else "-" for n in fine_names]
         m = mean.get("val_matching") or {}
         match = f"{m['precision']:.2f}/{m['recall']:.2f} (0.78/0.76)" if m else "-"
-        fine_rows.append([label, *row, match])
+        accuracy = mean.get("pointnet_val_accuracy")
+        fine_rows.append([label, *row, match, f"{accuracy:.2f}" if accuracy else "-"])
         oracles = mean.get("val_oracles", {})
         for name, by_k in paper["oracles"].items():
             if name in oracles:
@@ -342,9 +344,11 @@ def realism_paper() -> list[str]:
         "",
         *table(["city", "split", "k=1", "k=5", "k=10"], recall_rows),
         "",
-        "The fine stage in the ground-truth cell, validation, within 2/5/10 m:",
+        "The fine stage in the ground-truth cell, validation, within 2/5/10 m, and the "
+        "pretrained PointNet++'s class accuracy on the validation objects (the paper gives "
+        "none):",
         "",
-        *table(["city", *fine_names.values(), "matching P/R"], fine_rows),
+        *table(["city", *fine_names.values(), "matching P/R", "PointNet++ accuracy"], fine_rows),
         "",
         "The pipeline with oracles and random stages, validation, within 5/10/15 m:",
         "",

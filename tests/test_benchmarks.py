@@ -109,9 +109,12 @@ def test_realism_means_and_differences(monkeypatch):
         {"test": {"1": [0.1, 0.2, 0.3]}, "val_matching": {"precision": 0.7, "recall": 0.8}},
         {"test": {"1": [0.3, 0.4, 0.5]}, "val_matching": {"precision": 0.9, "recall": 0.6}},
     ]
+    for run, accuracy in zip(runs, (0.8, 0.9)):
+        run["pointnet_val_accuracy"] = accuracy
     mean = realism.mean_of(runs)
     assert mean["test"]["1"] == pytest.approx([0.2, 0.3, 0.4])
     assert mean["val_matching"] == pytest.approx({"precision": 0.8, "recall": 0.7})
+    assert mean["pointnet_val_accuracy"] == pytest.approx(0.85)
     diff = realism.differences(mean)
     assert diff["test"]["1"] == pytest.approx([0.2 - 0.13, 0.3 - 0.21, 0.4 - 0.25])
     assert diff["matching"] == pytest.approx({"precision": 0.02, "recall": -0.06})
