@@ -1,13 +1,14 @@
-"""The figures of the `full` synthetic city: both presets over two seeds, trained,
-calibrated and evaluated on the test split with the held-out free text and the ablations;
-writes ``benchmarks/results/full_city.json``, from which ``render_docs.py`` renders the
-README's and docs/results.md's tables.
+"""The figures of a full-size synthetic city (``--city``, default `full`): both presets
+over two seeds, trained, calibrated and evaluated on the test split with the held-out free
+text and the ablations; writes ``benchmarks/results/<city>_city.json`` (`full_city.json`),
+from which ``render_docs.py`` renders the README's and docs/results.md's tables.
 
 Each stage skips finished work, so a cut-off run resumes. On 2 CPU cores a preset and seed
 takes about 45 minutes (PointNet++ once per seed, then coarse, fine, calibrate, evaluate).
 
     python benchmarks/full_city.py --out /tmp/full_city
     python benchmarks/full_city.py --out /tmp/full_city --presets best --seeds 0
+    python benchmarks/full_city.py --out /tmp/kitti360_city --city kitti360
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from text2pos.io import read_json
 from text2pos.synth import generate
 from text2pos.training import coarse, fine, pretrain
 
-RESULTS = Path(__file__).parent / "results" / "full_city.json"
+RESULTS = Path(__file__).parent / "results"
 
 
 def run_one(data: Path, run: Path, preset: str, seed: int) -> dict:
@@ -49,12 +50,13 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--out", required=True, help="work folder (city, dataset, runs)")
+    parser.add_argument("--city", default="full", choices=sorted(config.SYNTH_PRESETS))
     parser.add_argument("--presets", nargs="+", default=["best", "paper"])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     out = Path(args.out)
-    city = generate.main(config.SYNTH_PRESETS["full"], out / "city")
+    city = generate.main(config.SYNTH_PRESETS[args.city], out / "city")
     data = prepare.main(config.PrepareConfig(), city, out / "data", workers=args.workers)
     runs, summaries = {}, {}
     for preset in args.presets:
@@ -65,14 +67,14 @@ def main() -> None:
     first = next(iter(summaries.values()))
     results = {
         **machine(),
-        "city": "full synthetic city, seed 0 (text2pos synth --preset full)",
+        "city": f"{args.city} synthetic city, seed 0 (text2pos synth --preset {args.city})",
         "split": "test",
         "num_queries": first["num_queries"],
         "num_cells": first["num_cells"],
         "runs": runs,
         "free_to_template": {run: s["free_to_template"] for run, s in summaries.items()},
     }
-    write_results(results, RESULTS)
+    write_results(results, RESULTS / f"{args.city}_city.json")
 
 
 if __name__ == "__main__":
