@@ -118,3 +118,58 @@ def test_realism_means_and_differences(monkeypatch):
     diff = realism.differences(mean)
     assert diff["test"]["1"] == pytest.approx([0.2 - 0.13, 0.3 - 0.21, 0.4 - 0.25])
     assert diff["matching"] == pytest.approx({"precision": 0.02, "recall": -0.06})
+
+
+def test_writers_sheet_and_collect(tiny_data, tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    import writers
+
+    from text2pos.errors import InputError
+    from text2pos.labels import color_name
+
+    out = writers.sheet(tiny_data, "test", 3, 0, tmp_path / "sheet")
+    sheet = json.loads((out / "sheet.json").read_text())["positions"]
+    key = json.loads((out / "key.json").read_text())["positions"]
+    assert len(sheet) == 3 and [p["id"] for p in sheet] == [p["id"] for p in key]
+    first = sheet[0]["objects"]
+    assert first and all(o["nearest_part"]["distance_m"] <= writers.REACH_M for o in first)
+    # the writer sees plain words and colours, never the dataset's class or colour names
+    assert {"class", "rgb", "key"}.isdisjoint(first[0])
+    assert writers.compass(np.array([1.0, 1.0])) == ("north-east", 45)
+    assert writers.compass(np.array([0.0, -2.0])) == ("south", 180)
+    target = key[0]["objects"][0]
+    answer = {
+        "id": "P001",
+        "style": "text message",
+        "description": "im standing by a greyish green thing, a red car parked north",
+        "mentions": [
+            {
+                "words": "greyish green thing",
+                "object": target["id"],
+                "colour_words": "greyish green",
+                "direction": "north-east",
+            },
+            {"words": "red car", "object": None, "colour_words": "red", "direction": "north"},
+        ],
+    }
+    answers = tmp_path / "answers.jsonl"
+    answers.write_text(json.dumps(answer) + "\n")
+    items = [
+        json.loads(line)
+        for line in writers.collect(out, answers, tmp_path / "a.jsonl").read_text().splitlines()
+    ]
+    (hint,) = items[0]["hints"]
+    assert hint["class"] == target["class"] and hint["relation"] == "south"
+    assert hint["color"] == str(color_name(writers.colour_rgb("greyish green")))
+    assert hint["span"] == [17, 36] and writers.colour_rgb("dark grey").max() < 80
+    assert items[0]["not_in_map"] == [{"span": [40, 47], "text": "red car"}]
+    for broken, message in (
+        ({**answer, "id": "P999"}, "unknown position"),
+        ({**answer, "mentions": [{**answer["mentions"][0], "words": "a tree"}]}, "not in"),
+        ({**answer, "mentions": [{**answer["mentions"][0], "object": 999}]}, "not on the sheet"),
+        ({**answer, "mentions": [{**answer["mentions"][0], "direction": "up"}]}, "direction"),
+    ):
+        answers.write_text(json.dumps(broken) + "\n")
+        with pytest.raises(InputError, match=message):
+            writers.collect(out, answers, tmp_path / "b.jsonl")
+        assert not (tmp_path / "b.jsonl").exists()

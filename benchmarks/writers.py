@@ -1,0 +1,329 @@
+"""Descriptions written by independent writers: the sheets they write from, and their
+answers turned into annotated descriptions for ``handwritten.py``.
+
+A writer gets ``benchmarks/writers/BRIEF.md`` and a sheet: for each position, what a
+person standing there perceives (every object of the position's cell within 15 m: what it
+is in plain words, its colour as the scanner's camera saw it, where it lies and how far,
+its size). Nothing else: not the reader, its lexicon, the phrasing generators, the
+dataset's template or earlier descriptions. The writer answers with one JSON line per
+position: the description and, for each thing it names, the words, the object of the
+sheet (or null for something not on it), the colour words and the direction as meant.
+
+``collect`` checks the answers against the sheet and writes ``handwritten.py``'s format:
+the hints a perfect reader would take (the named object's class; the colour words mapped
+to RGB with matplotlib's CSS and XKCD names, then to the dataset's nearest colour name;
+the position's relation to the object, the inverse of the direction said), plus what the
+writer named that is not in the map.
+
+    python benchmarks/writers.py sheet --data DATA --split test --count 100 --seed 1 \\
+        --out benchmarks/writers/test_b1
+    python benchmarks/writers.py collect --sheet benchmarks/writers/test_b1 \\
+        --answers ANSWERS.jsonl --out benchmarks/data/writers_test_b1.jsonl
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+from matplotlib import colors as mcolors
+
+from text2pos.dataset.schema import Scene, read_splits
+from text2pos.errors import InputError
+from text2pos.io import read_json, write_json
+from text2pos.labels import color_name
+
+HERE = Path(__file__).parent
+REACH_M = 15.0  # KITTI360Pose describes objects whose closest point is this near
+ON_TOP_M = 1.5  # the dataset's on-top radius
+
+# What each class is, in plain words, as a passer-by would recognise it.
+PLAIN = {
+    "building": "a building (its facade)",
+    "pole": "a pole or post",
+    "traffic light": "a traffic light",
+    "traffic sign": "a traffic sign",
+    "garage": "a garage",
+    "stop": "a bus or tram stop shelter",
+    "smallpole": "a short post or bollard",
+    "lamp": "a street lamp",
+    "trash bin": "a rubbish bin",
+    "vending machine": "a vending machine",
+    "box": "a utility box (a metal cabinet by the street)",
+    "sidewalk": "a stretch of pavement (sidewalk)",
+    "road": "a stretch of road",
+    "parking": "a parking area",
+    "wall": "a wall",
+    "fence": "a fence",
+    "guard rail": "a guard rail",
+    "bridge": "a bridge",
+    "tunnel": "a tunnel",
+    "vegetation": "vegetation (trees, bushes or a hedge)",
+    "terrain": "a patch of grass or bare ground",
+}
+COMPASS = ("north", "north-east", "east", "south-east", "south", "south-west", "west", "north-west")
+DIRECTIONS_SAID = (*COMPASS, "here")
+# The position's relation to an object said to lie in a direction from the speaker; a
+# diagonal counts as its first compass point (north-east of me: the object is north).
+RELATION_OF_SAID = {
+    "north": "south",
+    "south": "north",
+    "east": "west",
+    "west": "east",
+    "here": "on-top",
+}
+
+
+def compass(vector: np.ndarray) -> tuple[str, int]:
+    """The 8-point compass name and bearing (degrees clockwise from north) of an xy
+    vector (x east, y north)."""
+    bearing = float(np.degrees(np.arctan2(vector[0], vector[1]))) % 360.0
+    return COMPASS[int((bearing + 22.5) // 45) % 8], int(round(bearing)) % 360
+
+
+def perceived(scene: Scene, pose_index: int) -> list[dict]:
+    """What a person at the position perceives: the objects of its cell whose nearest
+    point lies within ``REACH_M``, nearest first, with ``key`` (the cell object index)."""
+    pose = scene.queries["pose_xy"][pose_index].astype(np.float64)
+    c = int(scene.queries["pose_cell"][pose_index])
+    cell = scene.cell(c)
+    box, (z0, _) = cell["box"], scene.cells["z_range"][c]
+    size = box[2] - box[0]
+    out = []
+    for j, obj in enumerate(cell["objects"]):
+        xyz = obj["xyz"] * size + [box[0], box[1], z0]
+        d = xyz[:, :2] - pose
+        distance = np.linalg.norm(d, axis=1)
+        nearest = int(distance.argmin())
+        if distance[nearest] > REACH_M:
+            continue
+        middle = xyz[:, :2].mean(0) - pose
+        spread = xyz[:, :2] - xyz[:, :2].mean(0)
+        _, axes = np.linalg.eigh(spread.T @ spread)
+        extent = np.ptp(spread @ axes, axis=0)[::-1]
+        rgb = obj["rgb"].astype(np.float64).mean(0)
+        near_name, near_bearing = compass(d[nearest])
+        mid_name, mid_bearing = compass(middle)
+        out.append(
+            {
+                "key": j,
+                "class": obj["class_name"],
+                "rgb": rgb.round(1).tolist(),
+                "what": PLAIN[obj["class_name"]],
+                "colour": mcolors.to_hex(rgb / 255.0),
+                "nearest_part": {
+                    "distance_m": round(float(distance[nearest]), 1),
+                    "direction": near_name,
+                    "bearing_deg": near_bearing,
+                },
+                "middle": {
+                    "distance_m": round(float(np.linalg.norm(middle)), 1),
+                    "direction": mid_name,
+                    "bearing_deg": mid_bearing,
+                },
+                "size_m": [round(float(e), 1) for e in extent],
+                "height_m": round(float(np.ptp(xyz[:, 2])), 1),
+                "you_stand_on_or_under_it": bool(distance[nearest] < ON_TOP_M),
+            }
+        )
+    return sorted(out, key=lambda o: o["nearest_part"]["distance_m"])
+
+
+def sheet(data: Path, split: str, count: int, seed: int, out: Path) -> Path:
+    """Write ``out/sheet.json`` (for the writer) and ``out/key.json`` (scene, pose and
+    object keys, for ``collect``) for ``count`` positions drawn evenly over the split's
+    scenes."""
+    scenes = [Scene(data, name) for name in read_splits(data)[split]]
+    rng = np.random.default_rng(seed)
+    orders = [rng.permutation(len(s.queries["pose_xy"])) for s in scenes]
+    positions, keys = [], []
+    for i in range(count):
+        s = i % len(scenes)
+        pose_index = int(orders[s][i // len(scenes)])
+        objects = perceived(scenes[s], pose_index)
+        name = f"P{i + 1:03d}"
+        positions.append(
+            {
+                "id": name,
+                "objects": [
+                    {"id": k + 1, **{f: o[f] for f in o if f not in ("key", "class", "rgb")}}
+                    for k, o in enumerate(objects)
+                ],
+            }
+        )
+        keys.append(
+            {
+                "id": name,
+                "scene": scenes[s].name,
+                "pose_index": pose_index,
+                "pose_xy": scenes[s].queries["pose_xy"][pose_index].tolist(),
+                "objects": [
+                    {"id": k + 1, "key": o["key"], "class": o["class"], "rgb": o["rgb"]}
+                    for k, o in enumerate(objects)
+                ],
+            }
+        )
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "sheet.json", {"positions": positions})
+    write_json(out / "key.json", {"data": str(data), "split": split, "positions": keys})
+    return out
+
+
+def _named_colours() -> dict[str, str]:
+    names = {k.lower(): v for k, v in mcolors.CSS4_COLORS.items()}
+    names.update({k[len("xkcd:") :]: v for k, v in mcolors.XKCD_COLORS.items()})
+    names.update({k.replace("grey", "gray"): v for k, v in list(names.items())})
+    return names
+
+
+NAMED_COLOURS = _named_colours()
+_HEDGES = {
+    "quite",
+    "rather",
+    "very",
+    "sort",
+    "kind",
+    "of",
+    "a",
+    "bit",
+    "slightly",
+    "somewhat",
+    "ish",
+}
+
+
+def _stems(word: str) -> list[str]:
+    """The word and what it may come from: whitish, creamy, greyer -> white, cream, grey."""
+    out = [word]
+    for suffix, back in (("ish", ""), ("ish", "e"), ("y", ""), ("er", ""), ("ie", "")):
+        if word.endswith(suffix) and len(word) > len(suffix) + 2:
+            out.append(word[: -len(suffix)] + back)
+    return out
+
+
+def colour_rgb(words: str) -> np.ndarray | None:
+    """RGB (0-255) of colour words by matplotlib's CSS and XKCD names: the words as said
+    (without hedges and 'coloured'), then with the last word's stem, then that stem
+    alone; None when no name matches ('light' alone is no colour)."""
+    text = re.sub(r"-?colou?r(ed)?\b", " ", words.lower()).replace("-", " ")
+    kept = [w for w in text.split() if w not in _HEDGES]
+    if not kept:
+        return None
+    tries = [" ".join(kept)]
+    tries += [" ".join([*kept[:-1], stem]) for stem in _stems(kept[-1])]
+    tries += _stems(kept[-1])
+    for t in tries:
+        if t in NAMED_COLOURS:
+            return np.asarray(mcolors.to_rgb(NAMED_COLOURS[t])) * 255.0
+    return None
+
+
+def collect(sheet_dir: Path, answers: Path, out: Path) -> Path:
+    """Check a writer's answers against the sheet's key and write the annotated
+    descriptions (``handwritten.py``'s format, one JSON line each)."""
+    key = {p["id"]: p for p in read_json(Path(sheet_dir) / "key.json")["positions"]}
+    lines = []
+    unknown_colours = []
+    for number, line in enumerate(Path(answers).read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        where = f"{answers}:{number}"
+        try:
+            answer = json.loads(line)
+        except json.JSONDecodeError as error:
+            raise InputError(f"{where}: not JSON ({error.msg})") from None
+        if answer.get("id") not in key:
+            raise InputError(f"{where}: unknown position id {answer.get('id')!r}")
+        position, text = key[answer["id"]], answer["description"]
+        objects = {o["id"]: o for o in position["objects"]}
+        hints, extras, cursor = [], [], 0
+        for mention in answer["mentions"]:
+            words = mention["words"]
+            start = text.find(words, cursor)
+            start = text.find(words) if start < 0 else start
+            if start < 0:
+                raise InputError(f"{where}: {words!r} is not in the description")
+            cursor = start + len(words)
+            said = mention.get("direction")
+            if said is not None and said not in DIRECTIONS_SAID:
+                raise InputError(f"{where}: direction {said!r} is not one of {DIRECTIONS_SAID}")
+            if mention.get("object") is None:
+                extras.append({"span": [start, start + len(words)], "text": words})
+                continue
+            if mention["object"] not in objects:
+                raise InputError(f"{where}: object {mention['object']!r} is not on the sheet")
+            colour = None
+            if mention.get("colour_words"):
+                rgb = colour_rgb(mention["colour_words"])
+                if rgb is None:
+                    unknown_colours.append(mention["colour_words"])
+                else:
+                    colour = str(color_name(rgb))
+            relation = RELATION_OF_SAID.get(said.split("-")[0]) if said else None
+            hints.append(
+                {
+                    "span": [start, start + len(words)],
+                    "text": words,
+                    "class": objects[mention["object"]]["class"],
+                    "color": colour,
+                    "relation": relation,
+                    "object": mention["object"],
+                    "colour_words": mention.get("colour_words"),
+                    "distance_m": mention.get("distance_m"),
+                }
+            )
+        lines.append(
+            {
+                "scene": position["scene"],
+                "pose_index": position["pose_index"],
+                "pose_xy": position["pose_xy"],
+                "heading": None,
+                "description": text,
+                "style": answer.get("style"),
+                "hints": hints,
+                "not_in_map": extras,
+            }
+        )
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(out.suffix + ".tmp")
+    tmp.write_text("".join(json.dumps(item) + "\n" for item in lines))
+    tmp.replace(out)
+    if unknown_colours:
+        print(f"colour words with no CSS/XKCD name (kept as no colour): {unknown_colours}")
+    print(f"{len(lines)} descriptions, {sum(len(i['hints']) for i in lines)} hints -> {out}")
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    commands = parser.add_subparsers(dest="command", required=True)
+    make = commands.add_parser("sheet", help="the sheets writers write from")
+    make.add_argument("--data", required=True)
+    make.add_argument("--split", default="test")
+    make.add_argument("--count", type=int, default=100)
+    make.add_argument("--seed", type=int, default=1)
+    make.add_argument("--out", required=True)
+    take = commands.add_parser("collect", help="answers to annotated descriptions")
+    take.add_argument("--sheet", required=True)
+    take.add_argument("--answers", required=True)
+    take.add_argument("--out", required=True)
+    args = parser.parse_args()
+    try:
+        if args.command == "sheet":
+            print(sheet(Path(args.data), args.split, args.count, args.seed, Path(args.out)))
+        else:
+            collect(Path(args.sheet), Path(args.answers), Path(args.out))
+    except InputError as error:
+        sys.exit(f"error: {error}")
+
+
+if __name__ == "__main__":
+    main()
