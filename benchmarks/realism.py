@@ -123,9 +123,10 @@ def run_one(
     out = {"pointnet_val_accuracy": float(pointnet_metrics["accuracy"])}
     for split in ("test", "val"):
         conf = config.replace(config.EvaluateConfig(), ablations=True, seed=seed)
-        summary = read_json(
-            evaluate.main(conf, data, coarse_path, fine_path, split, run / f"eval_{split}")
-        )
+        summaries = run / f"eval_{split}" / "summaries.json"
+        if not summaries.exists():  # written last: an evaluation cut off is redone
+            evaluate.main(conf, data, coarse_path, fine_path, split, summaries.parent)
+        summary = read_json(summaries)
         recall = summary["recall"]
         out[f"{split}_retrieval"] = _table(recall["coarse"])
         if coarse_only:
