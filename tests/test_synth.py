@@ -2,6 +2,7 @@ import hashlib
 import json
 
 import numpy as np
+import pytest
 
 from tests.conftest import TINY_CITY
 from text2pos import config
@@ -63,6 +64,17 @@ def test_same_seed_same_bytes(tiny_city, tmp_path):
     assert digest(again) == digest(tiny_city)
     other = generate.main(config.replace(TINY_CITY, seed=1), tmp_path / "other")
     assert digest(other) != digest(tiny_city)
+
+
+def test_city_of_an_older_config_is_kept(tmp_path):
+    # a city made before a realism option existed has no key for it: it is that city
+    older = config.to_dict(TINY_CITY)
+    del older["label_box_margin_m"]
+    (tmp_path / "synth_config.json").write_text(json.dumps(older))
+    assert generate.main(TINY_CITY, tmp_path) == tmp_path
+    assert [p.name for p in tmp_path.iterdir()] == ["synth_config.json"]
+    with pytest.raises(config.ConfigError, match="another config"):
+        generate.main(config.replace(TINY_CITY, label_box_margin_m=0.3), tmp_path)
 
 
 def test_rerun_is_skipped_and_conflict_refused(tiny_city):

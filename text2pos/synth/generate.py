@@ -114,7 +114,12 @@ def main(conf: SynthConfig, out: Path, overwrite: bool = False) -> Path:
     out = Path(out)
     conf_file = out / "synth_config.json"
     if conf_file.exists() and not overwrite:
-        if json.loads(conf_file.read_text()) == config_module.to_dict(conf):
+        # A field added since the city was made reads as its default, which is off.
+        try:
+            saved = config_module.from_dict(SynthConfig, json.loads(conf_file.read_text()))
+        except (config_module.ConfigError, json.JSONDecodeError):
+            saved = None
+        if saved == conf:
             return out
         raise config_module.ConfigError(
             f"{out}: holds a city made with another config; pass --overwrite to replace it"
