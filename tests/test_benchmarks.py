@@ -173,3 +173,19 @@ def test_writers_sheet_and_collect(tiny_data, tmp_path, monkeypatch):
         with pytest.raises(InputError, match=message):
             writers.collect(out, answers, tmp_path / "b.jsonl")
         assert not (tmp_path / "b.jsonl").exists()
+
+
+def test_writers_batches_are_consistent():
+    from text2pos.labels import CLASS_NAMES, COLOR_NAMES
+
+    batches = sorted((BENCHMARKS / "data" / "writers").glob("*_b[0-9].jsonl"))
+    assert batches
+    for path in batches:
+        for line in path.read_text().splitlines():
+            item = json.loads(line)
+            text = item["description"]
+            for hint in item["hints"]:
+                a, b = hint["span"]
+                assert text[a:b] == hint["text"], (path.name, text)
+                assert hint["class"] in CLASS_NAMES and hint["color"] in (None, *COLOR_NAMES)
+                assert hint["relation"] in (None, "on-top", "north", "east", "south", "west")
