@@ -147,6 +147,46 @@ def handwritten() -> list[str]:
     return [*table(header, rows), "", reading, "", source(hw)]
 
 
+def writers() -> list[str]:
+    """docs/language.md: how the independent writers describe, and the reader on them."""
+    w = load("writers_dev.json")
+    d, r = w["descriptions"], w["reader"]
+    summary = (
+        f"{d['descriptions']} descriptions; per description {d['objects_named']:.2f} objects "
+        f"named, {d['not_in_map']:.2f} things not in the map, {d['words_median']:.0f} words "
+        f"(median). Per named object: a colour said {d['colour_said']:.2f}, a direction "
+        f"{d['direction_said']:.2f}, a distance {d['distance_said']:.2f}."
+    )
+    per_class = [
+        [name, str(c["named"]), f"{c['colour_said']:.2f}"]
+        for name, c in d["colour_said_per_class"].items()
+    ]
+    styles = [
+        [style, f"{x['all']:.2f}", f"{x['class']:.2f}", f"{x['color']:.2f}", f"{x['relation']:.2f}"]
+        for style, x in sorted(w["reader_per_style"].items(), key=lambda kv: -kv[1]["all"])
+    ]
+    styles.append(
+        [
+            "**all**",
+            f"{r['all']:.3f}",
+            f"{r['class']:.3f}",
+            f"{r['color']:.3f}",
+            f"{r['relation']:.3f}",
+        ]
+    )
+    return [
+        summary,
+        "",
+        *table(["class named", "times", "colour said"], per_class),
+        "",
+        "The reader's per-hint accuracy (class, colour and relation all right; each alone):",
+        "",
+        *table(["style", "all three", "class", "colour", "relation"], styles),
+        "",
+        source(w),
+    ]
+
+
 def latency() -> list[str]:
     """docs/results.md: time of one query."""
     loc = load("localize_full_city.json")
@@ -365,6 +405,7 @@ TABLES: dict[str, Callable[[], list[str]]] = {
     "full-city": full_city,
     "free-text": free_text,
     "handwritten": handwritten,
+    "writers": writers,
     "latency": latency,
     "demo-spread": demo_spread,
     "demo-range": demo_range,

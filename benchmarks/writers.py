@@ -19,6 +19,12 @@ writer named that is not in the map.
         --out benchmarks/writers/test_b1
     python benchmarks/writers.py collect --sheet benchmarks/writers/test_b1 \\
         --answers ANSWERS.jsonl --out benchmarks/data/writers_test_b1.jsonl
+    python benchmarks/writers.py stats --files benchmarks/data/writers/kitti360_dev_b*.jsonl \\
+        --out benchmarks/results/writers_dev.json
+
+``stats``: how the writers describe (objects named per description, how often a colour is
+said and for which classes, directions, distances, things not in the map, words) and the
+reader's per-hint accuracy at reading them, overall and per style.
 """
 
 from __future__ import annotations
@@ -30,12 +36,15 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from common import machine, write_results
+from handwritten import load, score_reading
 from matplotlib import colors as mcolors
 
 from text2pos.dataset.schema import Scene, read_splits
 from text2pos.errors import InputError
 from text2pos.io import read_json, write_json
 from text2pos.labels import color_name
+from text2pos.language.reader import read_description
 
 HERE = Path(__file__).parent
 REACH_M = 15.0  # KITTI360Pose describes objects whose closest point is this near
@@ -300,6 +309,73 @@ def collect(sheet_dir: Path, answers: Path, out: Path) -> Path:
     return out
 
 
+def describe(items: list[dict]) -> dict:
+    """How the descriptions describe: per description the objects named, things not in the
+    map and words; per named object the shares with a colour, a direction, a distance;
+    the colour share per class and the relations' shares."""
+    hints = [h for item in items for h in item["hints"]]
+    by_class: dict[str, list[bool]] = {}
+    for h in hints:
+        by_class.setdefault(h["class"], []).append(h["color"] is not None)
+    relations: dict[str, int] = {}
+    for h in hints:
+        relations[str(h["relation"])] = relations.get(str(h["relation"]), 0) + 1
+    return {
+        "descriptions": len(items),
+        "objects_named": float(np.mean([len(i["hints"]) for i in items])),
+        "not_in_map": float(np.mean([len(i["not_in_map"]) for i in items])),
+        "words_median": float(np.median([len(i["description"].split()) for i in items])),
+        "colour_said": float(np.mean([h["color"] is not None for h in hints])),
+        "direction_said": float(np.mean([h["relation"] is not None for h in hints])),
+        "distance_said": float(np.mean([h.get("distance_m") is not None for h in hints])),
+        "relations": {k: v / len(hints) for k, v in sorted(relations.items())},
+        "colour_said_per_class": {
+            k: {"named": len(v), "colour_said": float(np.mean(v))}
+            for k, v in sorted(by_class.items(), key=lambda kv: -len(kv[1]))
+        },
+    }
+
+
+def reading(items: list[dict]) -> dict:
+    """The reader's per-hint accuracy (class, colour, relation, all three) and refusals."""
+    right = {"class": 0, "color": 0, "relation": 0, "all": 0, "hints": 0}
+    refused = 0
+    for item in items:
+        try:
+            hints = read_description(item["description"], item.get("heading")).hints
+        except InputError:
+            refused += 1
+            right["hints"] += len(item["hints"])
+            continue
+        for key, value in score_reading(item, hints).items():
+            right[key] += value
+    total = max(right.pop("hints"), 1)
+    return {"refused": refused, **{k: v / total for k, v in right.items()}}
+
+
+def stats(files: list[Path], out: Path) -> dict:
+    items = [dict(item, batch=Path(f).stem) for f in files for item in load(Path(f))]
+    styles = sorted({str(i.get("style")) for i in items})
+    results = {
+        **machine(),
+        "files": [str(f) for f in files],
+        "descriptions": describe(items),
+        "reader": reading(items),
+        "reader_per_style": {
+            s: reading([i for i in items if str(i.get("style")) == s]) for s in styles
+        },
+    }
+    write_results(results, out)
+    d, r = results["descriptions"], results["reader"]
+    print(
+        f"{d['descriptions']} descriptions: {d['objects_named']:.2f} objects named, colour said "
+        f"for {d['colour_said']:.2f}, a direction for {d['direction_said']:.2f}, a distance for "
+        f"{d['distance_said']:.2f}; reader right on all three for {r['all']:.3f} of the hints "
+        f"(class {r['class']:.3f}, colour {r['color']:.3f}, relation {r['relation']:.3f})"
+    )
+    return results
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -315,12 +391,17 @@ def main() -> None:
     take.add_argument("--sheet", required=True)
     take.add_argument("--answers", required=True)
     take.add_argument("--out", required=True)
+    count = commands.add_parser("stats", help="how they describe; the reader on them")
+    count.add_argument("--files", nargs="+", required=True)
+    count.add_argument("--out", required=True)
     args = parser.parse_args()
     try:
         if args.command == "sheet":
             print(sheet(Path(args.data), args.split, args.count, args.seed, Path(args.out)))
-        else:
+        elif args.command == "collect":
             collect(Path(args.sheet), Path(args.answers), Path(args.out))
+        else:
+            stats([Path(f) for f in args.files], Path(args.out))
     except InputError as error:
         sys.exit(f"error: {error}")
 
