@@ -111,6 +111,42 @@ def test_free_text_is_read_and_shown(client):
     assert r.status_code == 200 and r.json()["hints"][0]["class"] == "bridge"
 
 
+def test_corrected_hints_are_localized_as_given(service, client):
+    from text2pos.language.reader import Hint, Reading
+
+    localizer, _ = service
+    labels = client.get("/labels").json()
+    assert "building" in labels["classes"] and "pad" not in labels["classes"]
+    assert labels["relations"] == ["on-top", "north", "east", "south", "west"]
+    text = "There's a grey building to my east and I'm on the pavement."
+    read = client.post("/localize", json={"text": text, "k": 3}).json()["hints"]
+    assert [(h["class"], h["relation"]) for h in read] == [
+        ("building", "west"),
+        ("sidewalk", "on-top"),
+    ]
+    # the person says the building is to the west (they are east of it) and drops the rest
+    fixed = [{**read[0], "relation": "east", "color": "dark-gray"}]
+    r = client.post("/localize", json={"text": text, "k": 3, "hints": fixed})
+    assert r.status_code == 200
+    body = r.json()
+    assert [(h["class"], h["color"], h["relation"]) for h in body["hints"]] == [
+        ("building", "dark-gray", "east")
+    ]
+    hint = Hint(*read[0]["span"], read[0]["text"], "building", "dark-gray", "east")
+    direct = localizer.answer(Reading(text, [hint]), 3)
+    assert [a["cell_id"] for a in body["answers"]] == [a.cell_id for a in direct]
+    assert [a["x"] for a in body["answers"]] == pytest.approx([a.x for a in direct])
+    # corrections are checked like any request
+    for hints, status, message in (
+        ([], 400, "dropped"),
+        ([{**fixed[0], "class": "car"}], 422, "class"),
+        ([{**fixed[0], "relation": "left"}], 422, "relation"),
+        ([{**fixed[0], "colour": "red"}], 422, "colour"),
+    ):
+        r = client.post("/localize", json={"text": text, "hints": hints})
+        assert r.status_code == status and message in r.json()["error"], r.json()
+
+
 def test_malformed_bodies(client):
     for content in (b"\xff\xfe\x00not utf-8", b"{not json", b""):
         r = client.post("/localize", content=content, headers={"Content-Type": "application/json"})
@@ -212,7 +248,37 @@ def test_page_in_headless_chromium(server, service, tmp_path):
         assert page.locator("#answers li.answer").count() == 5
         assert page.locator("#understood mark").all_inner_texts() == ["grey building", "pavement"]
         assert page.locator("#understood s").all_inner_texts() == ["hmm"]
-        assert "building; you are west of it" in page.locator("#understood li").first.inner_text()
+        assert (
+            "building; you are west of it" in page.locator("#understood .said").first.inner_text()
+        )
+
+        # the person corrects the reading: the building lies to their west, the pavement
+        # goes, no colour; the answers are those of the corrected hints. "localizing..."
+        # is shown before each request is sent, "Best guess" after its answers are listed.
+        def edit(action):
+            with page.expect_response(lambda r: r.url.endswith("/localize")):
+                action()
+            page.wait_for_function(BEST_GUESS)
+
+        hints = page.locator("#understood li.hint")
+        edit(lambda: hints.first.locator("select[name=relation]").select_option("east"))
+        assert "you are east of it" in page.locator("#understood .said").first.inner_text()
+        assert "2 hints as corrected" in page.locator("#status").inner_text()
+        edit(lambda: hints.nth(1).locator("button.drop").click())
+        assert hints.count() == 1 and "1 hints as corrected" in page.locator("#status").inner_text()
+        edit(lambda: hints.first.locator("select[name=color]").select_option(""))
+        assert (
+            page.locator("#understood .said")
+            .first.inner_text()
+            .startswith('"grey building": building; you are east of it')
+        )
+        from text2pos.language.reader import Hint, Reading
+
+        text = "There's a grey building to my east, hmm, and I'm on the pavement."
+        fixed = Hint(10, 23, "grey building", "building", None, "east")
+        want = localizer.answer(Reading(text, [fixed]), 5)
+        listed = page.locator("#answers li.answer").all_inner_texts()
+        assert [t.split("cell ")[1].split(" ")[0] for t in listed] == [a.cell_id for a in want]
         shot = tmp_path / "page.png"
         page.screenshot(path=str(shot))
         browser.close()

@@ -3,7 +3,10 @@
 - ``POST /localize`` ``{"text": "...", "k": 10, "heading": null}``: the top-k answers
   (world xy, cell id and box, score, the probability of lying within 5 m and 10 m) and
   the description as read (its hints with their spans, class, colour, relation, distance
-  and warnings; the words skipped);
+  and warnings; the words skipped). With ``"hints": [...]`` (the reading as a person
+  corrected it on the page: each hint's span, text, class, colour and relation) those
+  hints are localized instead of a new reading of the text;
+- ``GET /labels``: the classes, colours and relations a hint may take;
 - ``GET /maps``: the districts and their extents; ``GET /maps/{scene}/points``: a
   subsample of a district's points with their classes, for the page's map;
 - ``GET /examples``: a few descriptions of the map to try; ``GET /health``;
@@ -36,12 +39,37 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from text2pos.dataset import schema
 from text2pos.errors import InputError
-from text2pos.labels import CLASS_COLORS, CLASS_NAMES
-from text2pos.language.reader import MAX_CHARACTERS, OPPOSITE, read_description
+from text2pos.labels import CLASS_COLORS, CLASS_NAMES, COLOR_NAMES
+from text2pos.language.reader import (
+    MAX_CHARACTERS,
+    OPPOSITE,
+    Hint,
+    Reading,
+    read_description,
+)
 from text2pos.localize import MAX_K, Localizer
 
 STATIC = Path(__file__).parent / "static"
 MAX_BODY_BYTES = 16_384
+
+
+RELATIONS = ("on-top", "north", "east", "south", "west")
+MAX_HINTS = 32
+
+
+class HintIn(BaseModel):
+    """A hint as a person corrected it: ``relation`` None is "near it, no direction". A
+    hint of a response may be sent back as it came (its ``warning`` is not used)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, populate_by_name=True)
+
+    span: list[int] = Field(default=[0, 0], min_length=2, max_length=2)
+    text: str = Field(default="", max_length=MAX_CHARACTERS)
+    class_: Literal[CLASS_NAMES[1:]] = Field(alias="class")  # type: ignore[valid-type]
+    color: Literal[COLOR_NAMES] | None = None  # type: ignore[valid-type]
+    relation: Literal[RELATIONS] | None = None  # type: ignore[valid-type]
+    distance_m: float | None = None
+    warning: str | None = None
 
 
 class LocalizeRequest(BaseModel):
@@ -51,6 +79,11 @@ class LocalizeRequest(BaseModel):
     k: int = Field(default=10, ge=1, le=MAX_K, description="answers to return")
     heading: Literal["north", "east", "south", "west"] | None = Field(
         default=None, description="the way the speaker faces, for left/right/in front/behind"
+    )
+    hints: list[HintIn] | None = Field(
+        default=None,
+        max_length=MAX_HINTS,
+        description="the reading as corrected: localize these hints, not a new reading",
     )
 
 
@@ -188,9 +221,16 @@ def create_app(localizer: Localizer, data: Path, max_points: int = 60_000) -> Fa
     def list_examples() -> dict:
         return {"examples": examples}
 
+    @app.get("/labels")
+    def labels() -> dict:
+        return {"classes": CLASS_NAMES[1:], "colors": COLOR_NAMES, "relations": RELATIONS}
+
     @app.post("/localize", response_model=LocalizeResponse)
     async def localize(request: LocalizeRequest) -> LocalizeResponse:
-        reading = read_description(request.text, request.heading)  # refused before queueing
+        if request.hints is None:
+            reading = read_description(request.text, request.heading)  # refused before queueing
+        else:
+            reading = corrected_reading(request)
         if request.k > localizer.num_cells:
             raise InputError(f"k: {request.k} is more than the {localizer.num_cells} cells")
         result = await asyncio.get_running_loop().run_in_executor(
@@ -221,6 +261,25 @@ def create_app(localizer: Localizer, data: Path, max_points: int = 60_000) -> Fa
         )
 
     return app
+
+
+def corrected_reading(request: LocalizeRequest) -> Reading:
+    """The reading a person corrected on the page: their hints, as given."""
+    if not request.hints:
+        raise InputError("hints: every hint was dropped; keep at least one, or send none")
+    hints = [
+        Hint(
+            start=h.span[0],
+            end=h.span[1],
+            text=h.text,
+            class_name=h.class_,
+            color=h.color,
+            relation=h.relation,
+            distance_m=h.distance_m,
+        )
+        for h in request.hints
+    ]
+    return Reading(request.text, hints, request.heading)
 
 
 def _in_own_words(template: str) -> str:

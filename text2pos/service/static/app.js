@@ -1,10 +1,15 @@
 // The text2pos page: a canvas map of one district (points coloured by class), pan and
 // zoom, the answers of POST /localize drawn as ranked markers with the top-3 cells framed.
+// The description as read is shown hint by hint; a person can change a hint's class,
+// colour or direction or drop it, and the answers follow (POST /localize with the hints).
 "use strict";
 const $ = (id) => document.getElementById(id);
 const canvas = $("canvas");
 const ctx = canvas.getContext("2d");
-const state = { maps: [], map: null, points: null, view: null, answers: [], drag: null };
+const state = {
+  maps: [], map: null, points: null, view: null, answers: [], drag: null,
+  labels: null, reading: null,
+};
 
 async function getJSON(url, options) {
   const response = await fetch(url, options);
@@ -91,15 +96,19 @@ function status(text, error = false) {
   $("status").className = error ? "error" : "";
 }
 
-async function submit() {
-  const text = $("text").value;
+// hints: null reads the text anew; a list localizes the reading as corrected
+async function submit(hints = null) {
+  const text = hints ? state.reading.text : $("text").value;
   status("localizing…");
   try {
+    const request = { text, k: Number($("k").value), heading: $("heading").value || null };
+    if (hints) request.hints = hints;
     const result = await getJSON("/localize", {
       method: "POST",
       headers: { "Content-Type": "application/json" },
-      body: JSON.stringify({ text, k: Number($("k").value), heading: $("heading").value || null }),
+      body: JSON.stringify(request),
     });
+    state.reading = { text, hints: result.hints, corrected: Boolean(hints) };
     showReading(text, result);
     // the map of the best answer loads first so that the list, the status and the drawing
     // change together: a page (or a test) never sees answers without their map
@@ -111,15 +120,16 @@ async function submit() {
     const second = result.answers[1];
     const margin = second ? ` (next best ${second.score.toFixed(3)})` : "";
     const sure = top.p_within ? `${sureness(top)}, ` : "";
+    const read = hints ? "as corrected" : "read";
     status(
       `Best guess: x ${top.x.toFixed(1)} m, y ${top.y.toFixed(1)} m in ${top.scene}, ` +
-        `${sure}score ${top.score.toFixed(3)}${margin}; ${result.hints.length} hints read.`
+        `${sure}score ${top.score.toFixed(3)}${margin}; ${result.hints.length} hints ${read}.`
     );
     draw();
   } catch (error) {
     state.answers = [];
     listAnswers();
-    $("understood").innerHTML = "";
+    if (!hints) $("understood").innerHTML = "";
     status(error.message, true);
     draw();
   }
@@ -150,14 +160,19 @@ function showReading(text, result) {
   box.appendChild(line);
   const list = document.createElement("ul");
   list.className = "hints";
-  result.hints.forEach((h) => {
+  result.hints.forEach((h, i) => {
     const item = document.createElement("li");
-    item.textContent = `"${h.text}": ${describeHint(h)}`;
+    item.className = "hint";
+    const said = document.createElement("span");
+    said.className = "said";
+    said.textContent = `"${h.text}": ${describeHint(h)}`;
+    item.appendChild(said);
     if (h.warning) {
       const note = document.createElement("em");
       note.textContent = ` (${h.warning})`;
       item.appendChild(note);
     }
+    if (state.labels) item.appendChild(hintEditor(h, i));
     list.appendChild(item);
   });
   result.warnings.forEach((w) => {
@@ -167,6 +182,44 @@ function showReading(text, result) {
     list.appendChild(item);
   });
   box.appendChild(list);
+}
+
+// A hint's class, colour and direction as selects, and a button to drop it: any change
+// localizes the corrected hints at once.
+function hintEditor(h, i) {
+  const box = document.createElement("span");
+  box.className = "edit";
+  const choose = (name, options, value) => {
+    const select = document.createElement("select");
+    select.name = name;
+    select.title = `change the ${name}`;
+    options.forEach(([v, label]) => select.add(new Option(label, v)));
+    select.value = value;
+    select.onchange = () => correct(i, { [name]: select.value || null });
+    box.appendChild(select);
+  };
+  const L = state.labels;
+  choose("class", L.classes.map((c) => [c, c]), h.class);
+  choose("color", [["", "no colour"], ...L.colors.map((c) => [c, c])], h.color || "");
+  choose("relation", [["", "near it"], ...L.relations.map((r) =>
+    [r, r === "on-top" ? "on it" : `${r} of it`])], h.relation || "");
+  const drop = document.createElement("button");
+  drop.type = "button";
+  drop.className = "drop";
+  drop.title = "drop this hint";
+  drop.textContent = "×";
+  drop.onclick = () => correct(i, null);
+  box.appendChild(drop);
+  return box;
+}
+
+function correct(i, change) {
+  const hints = state.reading.hints
+    .map((h, j) => (j !== i ? h : change === null ? null : { ...h, ...change }))
+    .filter((h) => h !== null)
+    .map((h) => ({ span: h.span, text: h.text, class: h.class, color: h.color,
+      relation: h.relation, distance_m: h.distance_m }));
+  submit(hints);
 }
 
 function describeHint(h) {
@@ -229,13 +282,14 @@ canvas.addEventListener("wheel", (e) => {
   draw();
 }, { passive: false });
 
-$("submit").onclick = submit;
+$("submit").onclick = () => submit();
 $("reset").onclick = () => { fit(); draw(); };
 $("map").onchange = (e) => showMap(e.target.value);
 $("example").onchange = (e) => { if (e.target.value) $("text").value = e.target.value; };
 
 (async function start() {
   try {
+    state.labels = await getJSON("/labels");
     state.maps = (await getJSON("/maps")).maps;
     state.maps.forEach((m) => $("map").add(new Option(`${m.scene} (${m.num_cells} cells)`, m.scene)));
     (await getJSON("/examples")).examples.forEach((text) => $("example").add(new Option(text.slice(0, 70) + "…", text)));
