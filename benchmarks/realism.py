@@ -100,11 +100,16 @@ def _table(recall: dict, distances=DISTANCES) -> dict[str, list[float]]:
 
 
 def run_one(
-    data: Path, run: Path, seed: int, pointnet_epochs: int, coarse_only: bool = False
+    data: Path,
+    run: Path,
+    seed: int,
+    pointnet_epochs: int,
+    coarse_only: bool = False,
+    splits: tuple[str, ...] = ("test", "val"),
 ) -> dict:
-    """Train the ``paper`` presets with ``seed`` into ``run`` and evaluate them on the
-    test and validation splits with the ablations; the paper's tables of this run (with
-    ``coarse_only``, retrieval alone: the centre of each retrieved cell)."""
+    """Train the ``paper`` presets with ``seed`` into ``run`` and evaluate them on
+    ``splits`` (test and validation) with the ablations; the paper's tables of this run
+    (with ``coarse_only``, retrieval alone: the centre of each retrieved cell)."""
     pointnet = pretrain.main(
         config.replace(config.PRETRAIN_PRESETS["paper"], epochs=pointnet_epochs, seed=seed),
         data,
@@ -121,7 +126,7 @@ def run_one(
     # how easily the objects' shapes tell their classes apart (the paper gives no figure)
     pointnet_metrics = load_checkpoint(pointnet, "pointnet")["metrics"]["val"]
     out = {"pointnet_val_accuracy": float(pointnet_metrics["accuracy"])}
-    for split in ("test", "val"):
+    for split in splits:
         conf = config.replace(config.EvaluateConfig(), ablations=True, seed=seed)
         summaries = run / f"eval_{split}" / "summaries.json"
         if not summaries.exists():  # written last: an evaluation cut off is redone
@@ -206,6 +211,8 @@ def show(results: dict) -> None:
     if not mean:
         return
     for split in ("test", "val"):
+        if f"{split}_retrieval" not in mean:  # the split was not evaluated
+            continue
         if split in mean:
             print(f"  {split} recall k=1/5/10 within 5/10/15 m (paper):")
             for k, row in mean[split].items():
@@ -244,6 +251,13 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--pointnet-epochs", type=int, default=4)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument(
+        "--splits",
+        nargs="+",
+        default=["test", "val"],
+        choices=["test", "val"],
+        help="the splits to evaluate (the paper's ablations are on val)",
+    )
     parser.add_argument("--stats-only", action="store_true", help="no training")
     parser.add_argument(
         "--coarse-only",
@@ -266,7 +280,12 @@ def main() -> None:
     if not args.stats_only:
         runs = {
             f"seed {seed}": run_one(
-                data, out / f"paper_seed{seed}", seed, args.pointnet_epochs, args.coarse_only
+                data,
+                out / f"paper_seed{seed}",
+                seed,
+                args.pointnet_epochs,
+                args.coarse_only,
+                tuple(args.splits),
             )
             for seed in args.seeds
         }

@@ -352,6 +352,8 @@ def realism_paper() -> list[str]:
             continue
         paper, seeds = results["paper"], len(results["runs"])
         for split in ("test", "val"):
+            if f"{split}_retrieval" not in mean:  # the split was not evaluated
+                continue
             if split in mean:
                 cells = [_beside(mean[split][k], paper[split][k]) for k in KS]
                 recall_rows.append([label, f"{split}, mean of {_seeds(seeds)}", *cells])
