@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import json
 import os
 import platform
 import subprocess
@@ -13,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from text2pos.io import write_json
+from text2pos import config
+from text2pos.io import read_json, write_json
 
 
 def commit() -> str:
@@ -80,3 +82,12 @@ def models_parser(doc: str) -> argparse.ArgumentParser:
     parser.add_argument("--coarse", required=True)
     parser.add_argument("--fine", required=True)
     return parser
+
+
+def trained_with(checkpoint: Path, conf) -> bool:
+    """Whether ``checkpoint`` exists and was trained with ``conf`` (the config saved beside
+    it, ``<kind>_config.json``, equals it): a benchmark cut off resumes without retraining."""
+    saved = checkpoint.with_name(checkpoint.stem + "_config.json")
+    if not (checkpoint.is_file() and saved.is_file()):
+        return False
+    return read_json(saved) == json.loads(json.dumps(config.to_dict(conf)))

@@ -3,8 +3,9 @@ descriptions, then the paper's method (the ``paper`` presets) trained on it over
 evaluated with the paper's tables (test, validation, the fine stage in the ground-truth
 cell, the pipeline oracles), each cell beside the paper's figure and the difference.
 
-Writes ``benchmarks/results/realism_<name>.json``. Each stage skips finished work, so a
-cut-off run resumes.
+Writes ``benchmarks/results/realism_<name>.json``. A model already trained in the work
+folder with the same config is reused, and so is a finished evaluation, so a cut-off run
+resumes.
 
     python benchmarks/realism.py --out /tmp/realism --city kitti360-small --seeds 0 1
     python benchmarks/realism.py --out /tmp/realism --city small --name small --seeds 0 1
@@ -18,7 +19,7 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-from common import machine, write_results
+from common import machine, trained_with, write_results
 
 from text2pos import config
 from text2pos.dataset import prepare
@@ -110,26 +111,33 @@ def run_one(
     """Train the ``paper`` presets with ``seed`` into ``run`` and evaluate them on
     ``splits`` (test and validation) with the ablations; the paper's tables of this run
     (with ``coarse_only``, retrieval alone: the centre of each retrieved cell)."""
-    pointnet = pretrain.main(
-        config.replace(config.PRETRAIN_PRESETS["paper"], epochs=pointnet_epochs, seed=seed),
-        data,
-        run,
-    )
-    coarse_path = coarse.main(
-        config.replace(config.COARSE_PRESETS["paper"], seed=seed), data, pointnet, run
-    )
+    confs = {
+        "pointnet": config.replace(
+            config.PRETRAIN_PRESETS["paper"], epochs=pointnet_epochs, seed=seed
+        ),
+        "coarse": config.replace(config.COARSE_PRESETS["paper"], seed=seed),
+        "fine": config.replace(config.FINE_PRESETS["paper"], seed=seed),
+    }
+    reuse = {kind: trained_with(run / f"{kind}.pt", c) for kind, c in confs.items()}
+    pointnet = run / "pointnet.pt"
+    if not reuse["pointnet"]:
+        pointnet = pretrain.main(confs["pointnet"], data, run)
+    coarse_path = run / "coarse.pt"
+    if not (reuse["coarse"] and reuse["pointnet"]):
+        coarse_path = coarse.main(confs["coarse"], data, pointnet, run)
     fine_path = None
     if not coarse_only:
-        fine_path = fine.main(
-            config.replace(config.FINE_PRESETS["paper"], seed=seed), data, pointnet, run
-        )
+        fine_path = run / "fine.pt"
+        if not (reuse["fine"] and reuse["pointnet"]):
+            fine_path = fine.main(confs["fine"], data, pointnet, run)
+    retrained = not (reuse["pointnet"] and reuse["coarse"] and (coarse_only or reuse["fine"]))
     # how easily the objects' shapes tell their classes apart (the paper gives no figure)
     pointnet_metrics = load_checkpoint(pointnet, "pointnet")["metrics"]["val"]
     out = {"pointnet_val_accuracy": float(pointnet_metrics["accuracy"])}
     for split in splits:
         conf = config.replace(config.EvaluateConfig(), ablations=True, seed=seed)
         summaries = run / f"eval_{split}" / "summaries.json"
-        if not summaries.exists():  # written last: an evaluation cut off is redone
+        if retrained or not summaries.exists():  # written last: one cut off is redone
             evaluate.main(conf, data, coarse_path, fine_path, split, summaries.parent)
         summary = read_json(summaries)
         recall = summary["recall"]
