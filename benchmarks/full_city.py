@@ -3,7 +3,8 @@ over two seeds, trained, calibrated and evaluated on the test split with the hel
 text and the ablations; writes ``benchmarks/results/<city>_city.json`` (`full_city.json`),
 from which ``render_docs.py`` renders the README's and docs/results.md's tables.
 
-Each stage skips finished work, so a cut-off run resumes. On 2 CPU cores a preset and seed
+A model already trained in the work folder with the same config is reused, so a cut-off
+run resumes. On 2 CPU cores a preset and seed
 takes about 45 minutes (PointNet++ once per seed, then coarse, fine, calibrate, evaluate).
 
     python benchmarks/full_city.py --out /tmp/full_city
@@ -16,7 +17,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from common import machine, write_results
+from common import machine, trained_with, write_results
 
 from text2pos import config
 from text2pos.dataset import prepare
@@ -30,15 +31,20 @@ RESULTS = Path(__file__).parent / "results"
 
 def run_one(data: Path, run: Path, preset: str, seed: int) -> dict:
     """Train ``preset`` with ``seed`` into ``run``, calibrate, evaluate; the recall table."""
-    pointnet = pretrain.main(
-        config.replace(config.PRETRAIN_PRESETS["paper"], epochs=4, seed=seed), data, run
-    )
-    coarse_path = coarse.main(
-        config.replace(config.COARSE_PRESETS[preset], seed=seed), data, pointnet, run
-    )
-    fine_path = fine.main(
-        config.replace(config.FINE_PRESETS[preset], seed=seed), data, pointnet, run
-    )
+    confs = {
+        "pointnet": config.replace(config.PRETRAIN_PRESETS["paper"], epochs=4, seed=seed),
+        "coarse": config.replace(config.COARSE_PRESETS[preset], seed=seed),
+        "fine": config.replace(config.FINE_PRESETS[preset], seed=seed),
+    }
+    reuse = {kind: trained_with(run / f"{kind}.pt", c) for kind, c in confs.items()}
+    pointnet = run / "pointnet.pt"
+    if not reuse["pointnet"]:
+        pointnet = pretrain.main(confs["pointnet"], data, run)
+    coarse_path, fine_path = run / "coarse.pt", run / "fine.pt"
+    if not (reuse["pointnet"] and reuse["coarse"]):
+        coarse_path = coarse.main(confs["coarse"], data, pointnet, run)
+    if not (reuse["pointnet"] and reuse["fine"]):
+        fine_path = fine.main(confs["fine"], data, pointnet, run)
     calibrate.main(config.CalibrateConfig(), data, coarse_path, fine_path, run)
     conf = config.replace(config.EvaluateConfig(), ablations=True, phrasing="free")
     summaries = evaluate.main(conf, data, coarse_path, fine_path, "test", run / "eval")

@@ -189,3 +189,19 @@ def test_writers_batches_are_consistent():
                 assert text[a:b] == hint["text"], (path.name, text)
                 assert hint["class"] in CLASS_NAMES and hint["color"] in (None, *COLOR_NAMES)
                 assert hint["relation"] in (None, "on-top", "north", "east", "south", "west")
+
+
+def test_trained_with_compares_the_saved_config(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    from common import trained_with
+
+    from text2pos import config
+
+    conf = config.replace(config.FINE_PRESETS["paper"], seed=3)
+    checkpoint = tmp_path / "fine.pt"
+    assert not trained_with(checkpoint, conf)
+    config.save(conf, tmp_path / "fine_config.json")
+    assert not trained_with(checkpoint, conf)  # a config without its checkpoint
+    checkpoint.write_bytes(b"weights")
+    assert trained_with(checkpoint, conf)
+    assert not trained_with(checkpoint, config.replace(conf, seed=4))
