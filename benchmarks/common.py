@@ -16,6 +16,7 @@ import torch
 
 from text2pos import config
 from text2pos.io import read_json, write_json
+from text2pos.training import coarse, fine, pretrain
 
 
 def commit() -> str:
@@ -91,3 +92,21 @@ def trained_with(checkpoint: Path, conf) -> bool:
     if not (checkpoint.is_file() and saved.is_file()):
         return False
     return read_json(saved) == json.loads(json.dumps(config.to_dict(conf)))
+
+
+def train_or_reuse(
+    data: Path, run: Path, confs: dict, stages: tuple[str, ...] = ("pointnet", "coarse", "fine")
+) -> tuple[dict[str, Path], bool]:
+    """The checkpoints of ``stages`` (``run/<kind>.pt``), each trained with ``confs[kind]``
+    unless it was already trained with it (``trained_with``); a new PointNet++ retrains
+    the stages on top of it. Returns the paths and whether any stage was trained."""
+    paths = {kind: run / f"{kind}.pt" for kind in stages}
+    new_pointnet = not trained_with(paths["pointnet"], confs["pointnet"])
+    if new_pointnet:
+        pretrain.main(confs["pointnet"], data, run)
+    trained = new_pointnet
+    for kind, stage in (("coarse", coarse), ("fine", fine)):
+        if kind in stages and (new_pointnet or not trained_with(paths[kind], confs[kind])):
+            stage.main(confs[kind], data, paths["pointnet"], run)
+            trained = True
+    return paths, trained

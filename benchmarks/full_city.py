@@ -17,14 +17,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from common import machine, trained_with, write_results
+from common import machine, train_or_reuse, write_results
 
 from text2pos import config
 from text2pos.dataset import prepare
 from text2pos.evaluation import calibrate, evaluate
 from text2pos.io import read_json
 from text2pos.synth import generate
-from text2pos.training import coarse, fine, pretrain
 
 RESULTS = Path(__file__).parent / "results"
 
@@ -36,15 +35,8 @@ def run_one(data: Path, run: Path, preset: str, seed: int) -> dict:
         "coarse": config.replace(config.COARSE_PRESETS[preset], seed=seed),
         "fine": config.replace(config.FINE_PRESETS[preset], seed=seed),
     }
-    reuse = {kind: trained_with(run / f"{kind}.pt", c) for kind, c in confs.items()}
-    pointnet = run / "pointnet.pt"
-    if not reuse["pointnet"]:
-        pointnet = pretrain.main(confs["pointnet"], data, run)
-    coarse_path, fine_path = run / "coarse.pt", run / "fine.pt"
-    if not (reuse["pointnet"] and reuse["coarse"]):
-        coarse_path = coarse.main(confs["coarse"], data, pointnet, run)
-    if not (reuse["pointnet"] and reuse["fine"]):
-        fine_path = fine.main(confs["fine"], data, pointnet, run)
+    paths, _ = train_or_reuse(data, run, confs)
+    coarse_path, fine_path = paths["coarse"], paths["fine"]
     calibrate.main(config.CalibrateConfig(), data, coarse_path, fine_path, run)
     conf = config.replace(config.EvaluateConfig(), ablations=True, phrasing="free")
     summaries = evaluate.main(conf, data, coarse_path, fine_path, "test", run / "eval")

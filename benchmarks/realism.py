@@ -19,7 +19,7 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-from common import machine, trained_with, write_results
+from common import machine, train_or_reuse, write_results
 
 from text2pos import config
 from text2pos.dataset import prepare
@@ -29,7 +29,6 @@ from text2pos.evaluation import evaluate
 from text2pos.io import read_json
 from text2pos.models.checkpoint import load_checkpoint
 from text2pos.synth import generate
-from text2pos.training import coarse, fine, pretrain
 
 RESULTS = Path(__file__).parent / "results"
 
@@ -118,19 +117,9 @@ def run_one(
         "coarse": config.replace(config.COARSE_PRESETS["paper"], seed=seed),
         "fine": config.replace(config.FINE_PRESETS["paper"], seed=seed),
     }
-    reuse = {kind: trained_with(run / f"{kind}.pt", c) for kind, c in confs.items()}
-    pointnet = run / "pointnet.pt"
-    if not reuse["pointnet"]:
-        pointnet = pretrain.main(confs["pointnet"], data, run)
-    coarse_path = run / "coarse.pt"
-    if not (reuse["coarse"] and reuse["pointnet"]):
-        coarse_path = coarse.main(confs["coarse"], data, pointnet, run)
-    fine_path = None
-    if not coarse_only:
-        fine_path = run / "fine.pt"
-        if not (reuse["fine"] and reuse["pointnet"]):
-            fine_path = fine.main(confs["fine"], data, pointnet, run)
-    retrained = not (reuse["pointnet"] and reuse["coarse"] and (coarse_only or reuse["fine"]))
+    stages = ("pointnet", "coarse") if coarse_only else ("pointnet", "coarse", "fine")
+    paths, retrained = train_or_reuse(data, run, confs, stages)
+    pointnet, coarse_path, fine_path = paths["pointnet"], paths["coarse"], paths.get("fine")
     # how easily the objects' shapes tell their classes apart (the paper gives no figure)
     pointnet_metrics = load_checkpoint(pointnet, "pointnet")["metrics"]["val"]
     out = {"pointnet_val_accuracy": float(pointnet_metrics["accuracy"])}

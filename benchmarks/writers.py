@@ -42,7 +42,7 @@ from matplotlib import colors as mcolors
 
 from text2pos.dataset.schema import Scene, read_splits
 from text2pos.errors import InputError
-from text2pos.io import read_json, write_json
+from text2pos.io import read_json, write_json, write_text
 from text2pos.labels import color_name
 from text2pos.language.reader import read_description
 
@@ -300,9 +300,7 @@ def collect(sheet_dir: Path, answers: Path, out: Path) -> Path:
         )
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(out.suffix + ".tmp")
-    tmp.write_text("".join(json.dumps(item) + "\n" for item in lines))
-    tmp.replace(out)
+    write_text(out, "".join(json.dumps(item) + "\n" for item in lines))
     if unknown_colours:
         print(f"colour words with no CSS/XKCD name (kept as no colour): {unknown_colours}")
     print(f"{len(lines)} descriptions, {sum(len(i['hints']) for i in lines)} hints -> {out}")

@@ -205,3 +205,47 @@ def test_trained_with_compares_the_saved_config(tmp_path, monkeypatch):
     checkpoint.write_bytes(b"weights")
     assert trained_with(checkpoint, conf)
     assert not trained_with(checkpoint, config.replace(conf, seed=4))
+
+
+def test_train_or_reuse_trains_only_what_changed(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    import common
+
+    from text2pos import config
+
+    calls = []
+
+    def stage(kind):
+        def main(conf, data, *rest):
+            run = rest[-1]
+            calls.append(kind)
+            (run / f"{kind}.pt").write_bytes(b"weights")
+            config.save(conf, run / f"{kind}_config.json")
+            return run / f"{kind}.pt"
+
+        return main
+
+    for kind, module in (
+        ("pointnet", common.pretrain),
+        ("coarse", common.coarse),
+        ("fine", common.fine),
+    ):
+        monkeypatch.setattr(module, "main", stage(kind))
+    confs = {
+        "pointnet": config.replace(config.PRETRAIN_PRESETS["paper"], seed=0),
+        "coarse": config.replace(config.COARSE_PRESETS["paper"], seed=0),
+        "fine": config.replace(config.FINE_PRESETS["paper"], seed=0),
+    }
+    paths, trained = common.train_or_reuse(tmp_path, tmp_path, confs)
+    assert trained and calls == ["pointnet", "coarse", "fine"]
+    assert paths == {kind: tmp_path / f"{kind}.pt" for kind in confs}
+    calls.clear()
+    assert common.train_or_reuse(tmp_path, tmp_path, confs)[1] is False and calls == []
+    common.train_or_reuse(
+        tmp_path, tmp_path, {**confs, "fine": config.replace(confs["fine"], seed=1)}
+    )
+    assert calls == ["fine"]
+    calls.clear()
+    new_pointnet = {**confs, "pointnet": config.replace(confs["pointnet"], seed=1)}
+    common.train_or_reuse(tmp_path, tmp_path, new_pointnet, ("pointnet", "coarse"))
+    assert calls == ["pointnet", "coarse"]  # the stages on top of a new PointNet++

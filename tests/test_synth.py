@@ -7,9 +7,9 @@ import pytest
 from tests.conftest import TINY_CITY
 from text2pos import config
 from text2pos.kitti360.reader import list_drives, read_drive
-from text2pos.labels import INSTANCE_CLASSES, LABEL_IDS, STUFF_CLASSES
+from text2pos.labels import INSTANCE_CLASSES, LABEL_IDS, SMALL_INSTANCE_CLASSES, STUFF_CLASSES
 from text2pos.synth import generate
-from text2pos.synth.city import BOXED_CLASSES, box_labels
+from text2pos.synth.city import box_labels
 
 
 def digest(root):
@@ -185,7 +185,7 @@ def test_label_boxes_relabel_stuff_only():
     assert 0.0005 < changed.mean() < 0.05
     stuff = [LABEL_IDS[name] for name in STUFF_CLASSES]
     assert np.isin(plain["semantic"][changed], stuff).all()
-    assert np.isin(boxed["semantic"][changed], [LABEL_IDS[n] for n in BOXED_CLASSES]).all()
+    assert np.isin(boxed["semantic"][changed], [LABEL_IDS[n] for n in SMALL_INSTANCE_CLASSES]).all()
     assert np.array_equal(boxed["semantic"], boxed["instance"] // 1000)
     # every relabelled point lies within the margin of its new object's extent
     for object_id in np.unique(boxed["instance"][changed])[:50]:

@@ -99,12 +99,22 @@ VOXEL_SIZE_M: dict[str, float] = {
     **dict.fromkeys(("garage", "wall", "fence", "guard rail"), 0.125),
 }
 
+# The small instance classes: kept from 25 points, and boxed by KITTI-360's annotators.
+SMALL_INSTANCE_CLASSES: tuple[str, ...] = (
+    "pole",
+    "traffic light",
+    "traffic sign",
+    "stop",
+    "smallpole",
+    "lamp",
+    "trash bin",
+    "vending machine",
+    "box",
+)
+
 # Minimum points for an object (after downsampling) to be kept.
 MIN_POINTS: dict[str, int] = {
-    **dict.fromkeys(
-        ("pole", "traffic light", "traffic sign", "stop", "smallpole", "lamp", "trash bin"), 25
-    ),
-    **dict.fromkeys(("vending machine", "box"), 25),
+    **dict.fromkeys(SMALL_INSTANCE_CLASSES, 25),
     **dict.fromkeys(
         ("building", "garage", "wall", "fence", "guard rail", "vegetation", "terrain"), 250
     ),

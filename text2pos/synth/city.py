@@ -13,7 +13,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from text2pos.config import SynthConfig
-from text2pos.labels import LABEL_IDS, STUFF_CLASSES
+from text2pos.labels import LABEL_IDS, SMALL_INSTANCE_CLASSES, STUFF_CLASSES
 from text2pos.synth.streets import Streets
 
 # Base colours (RGB 0-255); each object jitters its own, each point adds noise.
@@ -505,31 +505,17 @@ def hidden_by_cars(xyz: np.ndarray, ground_z: float, cars: np.ndarray) -> np.nda
     return hidden
 
 
-# Objects KITTI-360 annotates with a box (cuboid) primitive: the small instance classes.
-BOXED_CLASSES = (
-    "pole",
-    "traffic light",
-    "traffic sign",
-    "stop",
-    "smallpole",
-    "lamp",
-    "trash bin",
-    "vending machine",
-    "box",
-)
-
-
 def box_labels(
     xyz: np.ndarray, semantic: np.ndarray, instance: np.ndarray, margin: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Labels as rough box primitives give them: for each object of ``BOXED_CLASSES``, the
+    """Labels as rough box primitives give them: for each object of ``SMALL_INSTANCE_CLASSES``, the
     stuff points (ground, vegetation, walls...) inside its box take its semantic and
     instance. The box is the object's points' oriented bounding box in the ground plane
     (along their principal axes) and in height, grown by ``margin`` on every side. Points
     of other instances keep theirs; where boxes overlap, the later instance id wins.
     Returns new (semantic, instance) arrays; the inputs are not changed."""
     semantic, instance = semantic.copy(), instance.copy()
-    boxed = np.isin(semantic, [LABEL_IDS[name] for name in BOXED_CLASSES])
+    boxed = np.isin(semantic, [LABEL_IDS[name] for name in SMALL_INSTANCE_CLASSES])
     ids = np.unique(instance[boxed])
     if not len(ids):
         return semantic, instance
