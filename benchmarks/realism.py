@@ -24,7 +24,7 @@ from common import machine, train_or_reuse, write_results
 from text2pos import config
 from text2pos.dataset import prepare
 from text2pos.dataset.schema import Scene, read_splits
-from text2pos.dataset.stats import description_stats
+from text2pos.dataset.stats import description_stats, fine_geometry
 from text2pos.evaluation import evaluate
 from text2pos.io import read_json
 from text2pos.models.checkpoint import load_checkpoint
@@ -89,8 +89,12 @@ def data_stats(data: Path) -> dict:
         }
         for split in ("train", "val", "test")
     }
+    cell_size = float(read_json(data / "config.json")["prepare"]["cell_size_m"])
+    train = [Scene(data, s) for s in splits["train"]]
     for split in ("val", "test"):
-        out[split].update(description_stats([Scene(data, s) for s in splits[split]]))
+        scenes = [Scene(data, s) for s in splits[split]]
+        out[split].update(description_stats(scenes))
+        out[split]["fine_geometry"] = fine_geometry(train, scenes, cell_size)
     return out
 
 

@@ -209,3 +209,101 @@ def test_realism_options_checked():
     ):
         with pytest.raises(config.ConfigError):
             config.replace(TINY_CITY, **bad)
+
+
+def _naive_hidden(xyz, walls, sensors, height=1.7):
+    """Exact reference for vertical walls ``(x0, y0, x1, y1, top)``: a point is seen from a
+    sensor when no wall crosses the segment to it with its top above the line of sight."""
+    hidden = np.ones(len(xyz), dtype=bool)
+    for i, p in enumerate(xyz):
+        for s in sensors:
+            if np.hypot(*(p[:2] - s)) > 50.0:
+                continue
+            blocked = False
+            for x0, y0, x1, y1, top in walls:
+                a, b = np.array([x0, y0]), np.array([x1, y1])
+                m = np.column_stack([p[:2] - s, a - b])
+                if abs(np.linalg.det(m)) < 1e-12:
+                    continue
+                t, u = np.linalg.solve(m, a - s)  # s + t (p - s) = a + u (b - a)
+                if 0 < t < 1 and 0 <= u <= 1:
+                    blocked |= top > height + t * (p[2] - height)
+            if not blocked:
+                hidden[i] = False
+                break
+    return hidden
+
+
+def test_line_of_sight_against_an_exact_reference():
+    from text2pos.synth.city import hidden_from_route
+
+    rng = np.random.default_rng(0)
+    # a 60 x 6 m building, 10 m high, beside a straight drive, and a 2 m wall further on
+    walls = [(-30, 10, 30, 10, 10.0), (-30, 16, 30, 16, 10.0), (-30, 10, -30, 16, 10.0)]
+    walls += [(30, 10, 30, 16, 10.0), (35, -8, 50, -8, 2.0)]
+    surface = []
+    for x0, y0, x1, y1, top in walls:
+        t = rng.random((4000, 1))
+        xy = np.array([x0, y0]) + t * (np.array([x1, y1]) - np.array([x0, y0]))
+        surface.append(np.column_stack([xy, rng.uniform(0, top, 4000)]))
+    occluders = np.concatenate(surface)
+    route = np.column_stack([np.arange(-20.0, 21.0), np.zeros(41)])
+    sensors = route[::4]
+    points = np.column_stack(
+        [rng.uniform(-45, 60, 3000), rng.uniform(-30, 40, 3000), rng.uniform(0, 25, 3000)]
+    )
+    # leave out points within 0.7 m of a wall, where the 0.25 m grid decides either way
+    near_wall = np.zeros(len(points), dtype=bool)
+    for x0, y0, x1, y1, _ in walls:
+        a, b = np.array([x0, y0]), np.array([x1, y1])
+        u = np.clip((points[:, :2] - a) @ (b - a) / ((b - a) @ (b - a)), 0, 1)
+        near_wall |= np.linalg.norm(points[:, :2] - (a + u[:, None] * (b - a)), axis=1) < 0.7
+    points = points[~near_wall]
+    conf = config.replace(TINY_CITY, line_of_sight=True)
+    fast = hidden_from_route(points, occluders, route, conf, sensor_step_m=4.0)
+    slow = _naive_hidden(points, walls, sensors)
+    assert 0.2 < slow.mean() < 0.8  # both kinds are there
+    assert (fast == slow).mean() > 0.98
+    # behind the building, low down: hidden; high above it, or in front: seen
+    probe = np.array([[0.0, 25.0, 0.5], [0.0, 25.0, 30.0], [0.0, 5.0, 0.5], [0.0, 16.0, 5.0]])
+    assert hidden_from_route(probe, occluders, route, conf, sensor_step_m=4.0).tolist() == [
+        True,
+        False,
+        False,
+        True,
+    ]
+
+
+def test_line_of_sight_removes_points_only():
+    plain, seen = _district(), _district(line_of_sight=True)
+    names = (*GEOMETRY, "red", "green", "blue", "semantic", "instance", "confidence")
+    key = {tuple(r) for r in np.column_stack([seen[n] for n in GEOMETRY]).tolist()}
+    gone = np.array(
+        [tuple(r) not in key for r in np.column_stack([plain[n] for n in GEOMETRY]).tolist()]
+    )
+    assert len(seen) == len(plain) - gone.sum() and 0.01 < gone.mean() < 0.4
+    for name in names:
+        assert np.array_equal(seen[name], plain[name][~gone]), name
+    removed = plain["semantic"][gone]
+    assert (removed == LABEL_IDS["building"]).mean() > 0.3  # mostly back walls
+    road = plain["semantic"] == LABEL_IDS["road"]
+    assert gone[road].mean() < 0.01  # the drive sees its own streets
+
+
+def test_mature_crowns_change_vegetation_only():
+    plain, wide = _district(), _district(street_tree_crown_m=10.0)
+    veg = LABEL_IDS["vegetation"]
+    for d in (plain, wide):
+        assert (d["semantic"] == veg).any()
+    # everything but the crowns is the same point for point, in the same order
+    for name in (*GEOMETRY, "red", "instance"):
+        assert np.array_equal(
+            wide[name][wide["semantic"] != veg], plain[name][plain["semantic"] != veg]
+        )
+    # wider crowns: more leaves, higher up
+    count, height = (
+        [f(d["z"][d["semantic"] == veg]) for d in (plain, wide)] for f in (len, np.mean)
+    )
+    assert count[1] > 1.5 * count[0] and height[1] > height[0] + 1.0, (count, height)
+    with pytest.raises(config.ConfigError):
+        config.replace(TINY_CITY, street_tree_crown_m=2.0)

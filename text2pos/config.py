@@ -150,6 +150,17 @@ class SynthConfig:
     # each object (Liao et al., KITTI-360, 2022): the ground, grass and leaves inside a
     # pole's, sign's or bin's box, grown by this margin, take that object's label.
     label_box_margin_m: float = 0.0
+    # A mobile scanner records only what is in its line of sight from the street (Liao et
+    # al., KITTI-360, 2022: the static point clouds accumulate the vehicle's laser scans):
+    # the back and far sides of buildings, and what stands behind buildings, garages and
+    # walls, are not in the map.
+    line_of_sight: bool = False
+    # Mean crown width of street and garden trees (0: 4-6.4 m, young trees). Karlsruhe's
+    # streets are lined with mature trees whose crowns, 8-12 m wide, touch their
+    # neighbours'; the per-cell clustering joins touching crowns into one vegetation object
+    # larger than a cell (Text2Pos, Sec. 3: keeping an object with 250 points in a cell "is
+    # important for stuff classes, such as tree or building").
+    street_tree_crown_m: float = 0.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -159,6 +170,10 @@ class SynthConfig:
             raise ConfigError("house_width_m: houses are at least 4 m wide (0: off)")
         if not 0.0 <= self.parked_car_share <= 1.0:
             raise ConfigError(f"parked_car_share: {self.parked_car_share} is not in [0, 1]")
+        if self.street_tree_crown_m != 0 and not 4.0 <= self.street_tree_crown_m <= 20.0:
+            raise ConfigError(
+                f"street_tree_crown_m: {self.street_tree_crown_m} is not in [4, 20] (0: off)"
+            )
         if not 0.0 <= self.label_box_margin_m <= 2.0:
             raise ConfigError(f"label_box_margin_m: {self.label_box_margin_m} is not in [0, 2]")
 

@@ -146,11 +146,13 @@ def description_stats(scenes: list) -> dict[str, Any]:
       the share of descriptions with only one such cell);
     - ``color_share_per_class``: per hinted class, the share of each colour name;
     - ``hint_chroma``: median and mean of max - min of the hinted objects' mean RGB (0-255);
-      every KITTI360Pose colour centre has 3 to 16.
+      every KITTI360Pose colour centre has 3 to 16;
+    - ``hint_color_agrees``: share of matched hints whose colour name (of the object around
+      the position) is that of its object in the ground-truth cell (cut to that cell).
     """
     bins = len(CLASS_NAMES) * len(COLOR_NAMES)
     cell_counts, desc_counts = [], []
-    unique_cc = unique_c = alike = hints = 0
+    unique_cc = unique_c = alike = hints = matched = color_agrees = 0
     pairs: Counter = Counter()
     chroma = []
     for scene in scenes:
@@ -171,6 +173,8 @@ def description_stats(scenes: list) -> dict[str, Any]:
                 j = int(q["hint_cell_object"][d, h])
                 if j >= 0:
                     same_cc[j] = same_c[j] = False
+                    matched += 1
+                    color_agrees += int(colors[a + j] == q["hint_color"][d, h])
                 unique_cc += not same_cc.any()
                 unique_c += not same_c.any()
                 alike += int(same_cc.sum())
@@ -205,6 +209,7 @@ def description_stats(scenes: list) -> dict[str, Any]:
         "hints_unique_class_color": unique_cc / max(hints, 1),
         "hints_unique_class": unique_c / max(hints, 1),
         "alike_per_hint": alike / max(hints, 1),
+        "hint_color_agrees": color_agrees / max(matched, 1),
         "consistent_cells": {
             "median": float(np.median(consistent_n)) if len(consistent_n) else 0.0,
             "mean": float(consistent_n.mean()) if len(consistent_n) else 0.0,
@@ -216,4 +221,53 @@ def description_stats(scenes: list) -> dict[str, Any]:
             "median": float(np.median(chroma_all)) if len(chroma_all) else 0.0,
             "mean": float(chroma_all.mean()) if len(chroma_all) else 0.0,
         },
+    }
+
+
+def fine_geometry(train_scenes: list, eval_scenes: list, cell_size_m: float) -> dict[str, Any]:
+    """How far the true matches alone place a position in its ground-truth cell (no model):
+    recall within 2/5/10 m of
+
+    - ``matched_mean``: the mean of the centres of the description's matched objects;
+    - ``class_direction_offset``: each matched object's centre plus the mean offset
+      (position minus centre) of hints of its class and direction word over the training
+      split, averaged over the description's matched hints.
+
+    The second is what a translation regressor that reads only the class and the direction
+    could reach with the true matches: a floor for the paper's matching oracle. Descriptions
+    with no matched hint count as misses. ``*_scenes``: ``schema.Scene`` lists.
+    """
+    num_directions = int(max(s.queries["hint_direction"].max(initial=0) for s in train_scenes)) + 1
+    bins = len(CLASS_NAMES) * max(num_directions, 5)
+
+    def hints(scenes):
+        keys, offsets, matched = [], [], []
+        for scene in scenes:
+            q = scene.queries
+            keys.append(
+                q["hint_class"].astype(np.int64) * max(num_directions, 5) + q["hint_direction"]
+            )
+            offsets.append(q["hint_best_offset_center"] * cell_size_m)
+            matched.append(q["hint_cell_object"] >= 0)
+        return np.concatenate(keys), np.concatenate(offsets), np.concatenate(matched)
+
+    keys, offsets, matched = hints(train_scenes)
+    total, count = np.zeros((bins, 2)), np.zeros(bins)
+    np.add.at(total, keys[matched], offsets[matched])
+    np.add.at(count, keys[matched], 1)
+    mean_offset = total / np.maximum(count, 1)[:, None]
+    keys, offsets, matched = hints(eval_scenes)
+    weight = matched.astype(np.float64)[..., None]
+    n = np.maximum(weight.sum(1), 1)
+    # an estimate's error is the mean over matched hints of (estimate - position)
+    errors = {
+        "matched_mean": np.linalg.norm((-offsets * weight).sum(1) / n, axis=1),
+        "class_direction_offset": np.linalg.norm(
+            ((mean_offset[keys] - offsets) * weight).sum(1) / n, axis=1
+        ),
+    }
+    none = ~matched.any(1)
+    return {
+        name: [float(((e < t) & ~none).mean()) if len(e) else 0.0 for t in (2.0, 5.0, 10.0)]
+        for name, e in errors.items()
     }

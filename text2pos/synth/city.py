@@ -87,7 +87,7 @@ def make_styles(rng: np.random.Generator, count: int) -> list[Style]:
 # Each realism option that draws draws from a random stream of its own, so that turning
 # one on changes what it names and leaves every other draw of the city as it was; the
 # numbers seed the streams and stay fixed (3 was a stream shared materials never drew).
-REALISM_STREAMS = {"houses": 0, "bushes": 1, "lighting": 3, "cars": 4}
+REALISM_STREAMS = {"houses": 0, "bushes": 1, "lighting": 3, "cars": 4, "crowns": 5}
 
 
 @dataclass
@@ -116,11 +116,14 @@ class PointSet:
         instance: bool,
         parts: np.ndarray | None = None,
         part_colors: np.ndarray | None = None,
+        later: tuple[np.ndarray, np.random.Generator] | None = None,
     ) -> None:
         """Add one object (or one piece of a stuff class); ``color`` None: from the palette.
 
         ``parts`` (N,) and ``part_colors`` (P, 3): the object is P instances (houses of
-        one row), point i of part ``parts[i]``, each with its own colour.
+        one row), point i of part ``parts[i]``, each with its own colour. ``later``: more
+        points of the same object and colour, added after all others (their noise drawn
+        from the given stream), so that a realism option leaves every other draw as it was.
         """
         if len(points) == 0:
             return
@@ -150,6 +153,17 @@ class PointSet:
         self.rgb.append(np.clip(rgb, 0, 255).astype(np.uint8))
         self.semantic.append(np.full(len(points), semantic, np.int32))
         self.instance.append(np.broadcast_to(np.asarray(ids, np.int32), len(points)).copy())
+        if later is not None and len(later[0]) and parts is None:
+            extra, stream = later
+            rgb = (base + stream.normal(0, 7, (len(extra), 3))) * light
+            self.later.append(
+                (
+                    extra.astype(np.float64),
+                    np.clip(rgb, 0, 255).astype(np.uint8),
+                    np.full(len(extra), semantic, np.int32),
+                    np.full(len(extra), ids, np.int32),
+                )
+            )
 
     def _light(self, count: int) -> np.ndarray:
         if self.conf.lighting_sigma <= 0:
@@ -226,14 +240,34 @@ def _cylinder(rng, center, radius, z0, z1, density) -> np.ndarray:
     return np.column_stack([xy, rng.uniform(z0, z1, n)])
 
 
-def _crown(rng, center, radius, z, density) -> np.ndarray:
-    """A noisy ellipsoid surface, as a tree crown appears in a scan."""
-    n = rng.poisson(4 * np.pi * radius**2 * density)
+def _crown(rng, center, radius, z, density, count: int | None = None) -> np.ndarray:
+    """A noisy ellipsoid surface, as a tree crown appears in a scan (``count`` points, or
+    as many as ``density`` per m^2 gives)."""
+    n = rng.poisson(4 * np.pi * radius**2 * density) if count is None else count
     v = rng.normal(size=(n, 3))
     v /= np.linalg.norm(v, axis=1, keepdims=True)
     v *= radius * rng.uniform(0.75, 1.0, (n, 1))
     v[:, 2] *= 0.85
     return v + np.array([center[0], center[1], z])
+
+
+def _tree_crown(
+    points: PointSet, rng, center, radius, trunk_m, density
+) -> tuple[np.ndarray, tuple[np.ndarray, np.random.Generator] | None]:
+    """The crown of a street or garden tree on a trunk ``trunk_m`` high, and the points to
+    add after all others (``PointSet.add``'s ``later``). With ``street_tree_crown_m`` set,
+    the crown is that wide (mean, +-20 %, never narrower than the default) and drawn from its
+    own stream: its first points take the default crown's place in the order, so that
+    every other draw of the city stays; the rest come later."""
+    crown = _crown(rng, center, radius, trunk_m + radius, density)
+    width = points.conf.street_tree_crown_m
+    if width <= 0:
+        return crown, None
+    own = points.streams["crowns"]
+    radius = max(width / 2 * own.uniform(0.8, 1.2), radius)
+    count = max(len(crown), own.poisson(4 * np.pi * radius**2 * density))
+    wide = _crown(own, center, radius, trunk_m + radius, density, count)
+    return wide[: len(crown)], (wide[len(crown) :], own)
 
 
 def _along(line: np.ndarray, s: np.ndarray, offset: float) -> tuple[np.ndarray, np.ndarray]:
@@ -288,8 +322,8 @@ def build_street(points: PointSet, rng, line: np.ndarray, style: Style, density:
             for p in pos:
                 radius = rng.uniform(2.0, 3.2)
                 trunk = _cylinder(rng, p, 0.2, 0.0, 2.5, density * 3)
-                crown = _crown(rng, p, radius, 2.5 + radius, density * 2)
-                points.add(np.concatenate([trunk, crown]), "vegetation", None, False)
+                crown, later = _tree_crown(points, rng, p, radius, 2.5, density * 2)
+                points.add(np.concatenate([trunk, crown]), "vegetation", None, False, later=later)
         # Sparse furniture: poles, small poles, trash bins, electric boxes, vending machines.
         s_all = rng.uniform(3, max(length - 3, 3.1), rng.poisson(length / 18))
         kinds = rng.choice(
@@ -369,13 +403,9 @@ def _lots(points: PointSet, rng, line, length, side, front, style: Style, densit
                     side * (front + rng.uniform(3, depth)),
                 )
                 radius = rng.uniform(1.8, 3.5)
-                tree = np.concatenate(
-                    [
-                        _cylinder(rng, c[0], 0.25, 0, 2.5, density * 3),
-                        _crown(rng, c[0], radius, 2.5 + radius, density * 2),
-                    ]
-                )
-                points.add(tree, "vegetation", None, False)
+                trunk = _cylinder(rng, c[0], 0.25, 0, 2.5, density * 3)
+                crown, later = _tree_crown(points, rng, c[0], radius, 2.5, density * 2)
+                points.add(np.concatenate([trunk, crown]), "vegetation", None, False, later=later)
             _boundary(points, rng, sub, side * (front + 0.3), style, density)
             _bushes(points, line, s0, lot, side, front, depth, density)
         elif kind == 2:  # parking, sometimes with a garage at the back
@@ -502,6 +532,84 @@ def hidden_by_cars(xyz: np.ndarray, ground_z: float, cars: np.ndarray) -> np.nda
         under = (np.abs(along) < 2.3) & (np.abs(across) < 0.95) & (z[near] < 1.6)
         behind = (np.abs(along) < 2.0) & (across >= 0.95) & (across < 2.45) & (z[near] < 0.3)
         hidden[near[under | behind]] = True
+    return hidden
+
+
+# The solid structures a scanner cannot see through. Vegetation, fences and guard rails
+# let part of the laser through and are not occluders; parked cars are ``hidden_by_cars``.
+OCCLUDER_CLASSES = ("building", "garage", "wall")
+
+
+def hidden_from_route(
+    xyz: np.ndarray,
+    occluders: np.ndarray,
+    route: np.ndarray,
+    conf: SynthConfig,
+    sensor_height_m: float = 1.7,
+    sensor_step_m: float = 3.0,
+) -> np.ndarray:
+    """Points no scanner position on ``route`` has in its line of sight (bool, N).
+
+    ``occluders`` (M, 3): the surface points of solid structures (``OCCLUDER_CLASSES``), all
+    of them, not only the scanned ones. They are gridded at 0.25 m (the highest point of each
+    grid cell). From each scanner position (every ``sensor_step_m`` of the route,
+    ``sensor_height_m`` above the ground, up to ``scan_range_m``), a point is hidden when an
+    occluder at least 0.5 m nearer, in the same 0.5 degree of azimuth, rises above the line
+    from the scanner to the point. A point is kept when one position sees it: the accumulated
+    scans see past a corner from further along the street.
+    """
+    hidden = np.ones(len(xyz), dtype=bool)
+    if not len(xyz):
+        return hidden
+    reach = conf.scan_range_m
+    cell, d_angle, d_range = 0.25, np.deg2rad(0.5), 0.5
+    n_angle, n_range = int(round(2 * np.pi / d_angle)), int(np.ceil(reach / d_range)) + 1
+    if len(occluders):
+        keys = np.floor(occluders[:, :2] / cell).astype(np.int64)
+        keys, inverse = np.unique(keys, axis=0, return_inverse=True)
+        top = np.full(len(keys), -np.inf)
+        np.maximum.at(top, inverse.ravel(), occluders[:, 2])
+        occ_xy, occ_top = (keys + 0.5) * cell, top
+    else:
+        occ_xy, occ_top = np.zeros((0, 2)), np.zeros(0)
+    occ_tree = cKDTree(occ_xy) if len(occ_xy) else None
+    point_tree = cKDTree(xyz[:, :2])
+    # Scanner positions every sensor_step_m, a route driven twice counted once.
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(route, axis=0), axis=1))])
+    at = np.searchsorted(arc, np.arange(0.0, arc[-1] + 1e-9, sensor_step_m))
+    sensors = route[np.minimum(at, len(route) - 1)]
+    _, first = np.unique(np.round(sensors / sensor_step_m), axis=0, return_index=True)
+    sensors = sensors[np.sort(first)]
+    span = int(np.ceil(np.arctan(cell) / d_angle)) + 1  # bins an occluder covers at 1 m
+    for s in sensors:
+        near = np.asarray(point_tree.query_ball_point(s, reach), dtype=np.int64)
+        near = near[hidden[near]]
+        if not len(near):
+            continue
+        horizon = np.full((n_angle, n_range), -np.inf)
+        if occ_tree is not None:
+            occ = np.asarray(occ_tree.query_ball_point(s, reach), dtype=np.int64)
+            d = occ_xy[occ] - s
+            r = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1.0)
+            slope = (occ_top[occ] - sensor_height_m) / r
+            angle = np.arctan2(d[:, 1], d[:, 0])
+            half = np.arctan(cell * 0.71 / r)  # the grid cell's angular half-width
+            low = np.floor((angle - half) / d_angle).astype(np.int64)
+            high = np.floor((angle + half) / d_angle).astype(np.int64)
+            ring = np.minimum((r / d_range).astype(np.int64), n_range - 1)
+            for j in range(span):
+                on = low + j <= high
+                np.maximum.at(horizon, ((low[on] + j) % n_angle, ring[on]), slope[on])
+            horizon = np.maximum.accumulate(horizon, axis=1)
+        d = xyz[near, :2] - s
+        r = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-6)
+        slope = (xyz[near, 2] - sensor_height_m) / r
+        bins = np.floor(np.arctan2(d[:, 1], d[:, 0]) / d_angle).astype(np.int64) % n_angle
+        ring = (r / d_range).astype(np.int64) - 2  # occluders at least 0.5 m nearer
+        blocked = np.zeros(len(near), dtype=bool)
+        inner = ring >= 0
+        blocked[inner] = horizon[bins[inner], ring[inner]] > slope[inner]
+        hidden[near[~blocked]] = False
     return hidden
 
 

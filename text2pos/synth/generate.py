@@ -24,13 +24,16 @@ from text2pos.config import SynthConfig
 from text2pos.io import atomic_path, write_json
 from text2pos.kitti360.ply import KITTI360_VERTEX, write_ply
 from text2pos.kitti360.reader import POSES_DIR, SEMANTICS_DIR
+from text2pos.labels import LABEL_IDS
 from text2pos.synth.city import (
+    OCCLUDER_CLASSES,
     REALISM_STREAMS,
     PointSet,
     box_labels,
     build_junctions,
     build_street,
     hidden_by_cars,
+    hidden_from_route,
     make_styles,
     parked_cars,
     scan,
@@ -58,6 +61,8 @@ def district(conf: SynthConfig, index: int, length_m: float) -> tuple[np.ndarray
         build_street(points, rng, streets.polylines[e], styles[style_of[e]], conf.density_near)
     build_junctions(points, rng, streets, np.unique(streets.edges[driven]), conf.density_near)
     xyz, rgb, semantic, instance = points.arrays()
+    solid = np.isin(semantic, [LABEL_IDS[name] for name in OCCLUDER_CLASSES])
+    occluders = xyz[solid] if conf.line_of_sight else None  # every surface, scanned or not
     keep = scan(xyz, route, rng, conf)
     xyz, rgb, semantic, instance = xyz[keep], rgb[keep], semantic[keep], instance[keep]
     seen = np.ones(len(xyz), dtype=bool)
@@ -69,6 +74,8 @@ def district(conf: SynthConfig, index: int, length_m: float) -> tuple[np.ndarray
             conf.parked_car_share,
         )
         seen = ~hidden_by_cars(xyz, 0.0, cars)
+    if occluders is not None:
+        seen &= ~hidden_from_route(xyz, occluders, route, conf)
     if conf.label_box_margin_m > 0:  # labelled in the map as it was scanned
         semantic[seen], instance[seen] = box_labels(
             xyz[seen], semantic[seen], instance[seen], conf.label_box_margin_m
