@@ -214,6 +214,7 @@ def test_description_stats_against_a_naive_count(tiny_data):
     stats = description_stats(scenes)
     # naive: every cell's objects as (class, colour name of their points in the cell)
     cells, unique, hints, consistent = [], 0, 0, []
+    matched = agrees = 0
     for scene in scenes:
         labelled = []
         for c in range(scene.num_cells):
@@ -234,6 +235,10 @@ def test_description_stats_against_a_naive_count(tiny_data):
                 others = [i for i in others if i != q["hint_cell_object"][d, h]]
                 unique += not others
                 hints += 1
+                j = int(q["hint_cell_object"][d, h])
+                if j >= 0:
+                    matched += 1
+                    agrees += labelled[c][j][1] == key[1]
     for scene in scenes:
         q = scene.queries
         for d in range(scene.num_descriptions):
@@ -244,9 +249,56 @@ def test_description_stats_against_a_naive_count(tiny_data):
                 sum(all(Counter(cell)[key] >= n for key, n in want.items()) for cell in cells)
             )
     assert stats["hints"] == hints > 0
+    assert stats["hint_color_agrees"] == pytest.approx(agrees / matched)
     assert stats["hints_unique_class_color"] == pytest.approx(unique / hints)
     assert stats["consistent_cells"]["mean"] == pytest.approx(np.mean(consistent))
     assert stats["consistent_cells"]["cells"] == len(cells)
     assert 0 < stats["hints_unique_class"] <= stats["hints_unique_class_color"] <= 1
     shares = stats["color_share_per_class"]
     assert all(sum(v.values()) == pytest.approx(1.0) for v in shares.values())
+
+
+def test_fine_geometry_against_a_naive_loop(tiny_data):
+    from text2pos.dataset.schema import Scene, read_splits
+    from text2pos.dataset.stats import fine_geometry
+
+    splits = read_splits(tiny_data)
+    train = [Scene(tiny_data, s) for s in splits["train"]]
+    val = [Scene(tiny_data, s) for s in splits["val"]]
+    size = TINY_PREPARE.cell_size_m
+    got = fine_geometry(train, val, size)
+    # naive: per (class, direction) lists of training offsets, then one description at a time
+    offsets: dict = {}
+    for scene in train:
+        q = scene.queries
+        for d, h in zip(*np.nonzero(q["hint_cell_object"] >= 0)):
+            key = (int(q["hint_class"][d, h]), int(q["hint_direction"][d, h]))
+            offsets.setdefault(key, []).append(q["hint_best_offset_center"][d, h] * size)
+    errors = {"matched_mean": [], "class_direction_offset": []}
+    for scene in val:
+        q = scene.queries
+        for d in range(scene.num_descriptions):
+            hs = [h for h in range(q["hint_class"].shape[1]) if q["hint_cell_object"][d, h] >= 0]
+            if not hs:
+                errors["matched_mean"].append(np.inf)
+                errors["class_direction_offset"].append(np.inf)
+                continue
+            true = [q["hint_best_offset_center"][d, h] * size for h in hs]
+            # the pose is at the origin: centre = -offset, estimate = centre + mean offset
+            errors["matched_mean"].append(np.linalg.norm(np.mean([-t for t in true], 0)))
+            learned = [
+                np.mean(
+                    offsets.get(
+                        (int(q["hint_class"][d, h]), int(q["hint_direction"][d, h])), [np.zeros(2)]
+                    ),
+                    0,
+                )
+                for h in hs
+            ]
+            errors["class_direction_offset"].append(
+                np.linalg.norm(np.mean([m - t for m, t in zip(learned, true)], 0))
+            )
+    for name, e in errors.items():
+        want = [float(np.mean(np.array(e) < t)) for t in (2.0, 5.0, 10.0)]
+        assert got[name] == pytest.approx(want), name
+    assert 0 < got["matched_mean"][2] <= 1 and got["class_direction_offset"][0] > 0

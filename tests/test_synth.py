@@ -307,3 +307,46 @@ def test_mature_crowns_change_vegetation_only():
     assert count[1] > 1.5 * count[0] and height[1] > height[0] + 1.0, (count, height)
     with pytest.raises(config.ConfigError):
         config.replace(TINY_CITY, street_tree_crown_m=2.0)
+
+
+def test_shadows_against_a_hand_made_scene():
+    from text2pos.synth.city import in_shadow
+
+    rng = np.random.default_rng(0)
+    # a 10 x 10 m house, 10 m high (walls only, as scanned), the sun in the south at 45 deg
+    walls = []
+    for a, b in (((0, 0), (10, 0)), ((10, 0), (10, 10)), ((10, 10), (0, 10)), ((0, 10), (0, 0))):
+        t = rng.random((2000, 1))
+        xy = np.array(a) + t * (np.array(b) - np.array(a))
+        walls.append(np.column_stack([xy, rng.uniform(0, 10, 2000)]))
+    house = np.concatenate(walls)
+    ground = np.column_stack(
+        [rng.uniform(-20, 30, 5000), rng.uniform(-20, 40, 5000), np.zeros(5000)]
+    )
+    ground = ground[
+        ~((ground[:, 0] > -1) & (ground[:, 0] < 11) & (ground[:, 1] > -1)) | (ground[:, 1] > 21)
+    ]
+    sun = (-np.pi / 2, np.pi / 4)  # towards the sun: -y
+    shade = in_shadow(ground, house, np.ones(len(house), bool), sun)
+    # the shadow: x in [0, 10], y in [10, 20] (10 m high at 45 degrees)
+    expect = (ground[:, 0] > 0) & (ground[:, 0] < 10) & (ground[:, 1] > 10) & (ground[:, 1] < 20)
+    edge = (np.abs(ground[:, 0] - 0) < 0.6) | (np.abs(ground[:, 0] - 10) < 0.6)
+    edge |= np.abs(ground[:, 1] - 20) < 0.6
+    assert np.array_equal(shade[~edge], expect[~edge])
+    # the house's north wall faces away from the sun; its south wall is lit
+    facade = in_shadow(house, house, np.ones(len(house), bool), sun)
+    north, south = house[:, 1] > 9.9, house[:, 1] < 0.1
+    # (but for its top metre or so: the march starts 1 m away, above the eaves)
+    assert facade[north & (house[:, 0] > 1) & (house[:, 0] < 9) & (house[:, 2] < 8.5)].all()
+    assert not facade[south].any()
+
+
+def test_shadows_darken_colours_only():
+    plain, shaded = _district(), _district(shadow_brightness=0.5)
+    for name in (*GEOMETRY, "instance", "confidence"):
+        assert np.array_equal(shaded[name], plain[name]), name
+    rgb = np.column_stack([plain[c] for c in ("red", "green", "blue")])
+    dark = np.column_stack([shaded[c] for c in ("red", "green", "blue")])
+    changed = (rgb != dark).any(1)
+    assert 0.1 < changed.mean() < 0.9
+    assert np.array_equal(dark[changed], (rgb[changed] * 0.5).astype(np.uint8))

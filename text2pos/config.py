@@ -161,6 +161,12 @@ class SynthConfig:
     # larger than a cell (Text2Pos, Sec. 3: keeping an object with 250 points in a cell "is
     # important for stuff classes, such as tree or building").
     street_tree_crown_m: float = 0.0
+    # The points' colours come from camera images taken on a sunny day: buildings and trees
+    # cast shadows over the street, the facades and each other. A shaded surface gets only
+    # the sky's light, about a fifth of the sun's, which a camera's gamma of 2.2 records
+    # as about half the brightness: the colour of a point in shadow is scaled by this
+    # (0: no shadows).
+    shadow_brightness: float = 0.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -174,6 +180,8 @@ class SynthConfig:
             raise ConfigError(
                 f"street_tree_crown_m: {self.street_tree_crown_m} is not in [4, 20] (0: off)"
             )
+        if not 0.0 <= self.shadow_brightness < 1.0:
+            raise ConfigError(f"shadow_brightness: {self.shadow_brightness} is not in [0, 1)")
         if not 0.0 <= self.label_box_margin_m <= 2.0:
             raise ConfigError(f"label_box_margin_m: {self.label_box_margin_m} is not in [0, 2]")
 

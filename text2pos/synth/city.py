@@ -87,7 +87,7 @@ def make_styles(rng: np.random.Generator, count: int) -> list[Style]:
 # Each realism option that draws draws from a random stream of its own, so that turning
 # one on changes what it names and leaves every other draw of the city as it was; the
 # numbers seed the streams and stay fixed (3 was a stream shared materials never drew).
-REALISM_STREAMS = {"houses": 0, "bushes": 1, "lighting": 3, "cars": 4, "crowns": 5}
+REALISM_STREAMS = {"houses": 0, "bushes": 1, "lighting": 3, "cars": 4, "crowns": 5, "sun": 6}
 
 
 @dataclass
@@ -611,6 +611,65 @@ def hidden_from_route(
         blocked[inner] = horizon[bins[inner], ring[inner]] > slope[inner]
         hidden[near[~blocked]] = False
     return hidden
+
+
+def sun_direction(rng: np.random.Generator) -> tuple[float, float]:
+    """The sun of one drive: azimuth (radians, counter-clockwise from +x) and elevation.
+    KITTI-360 was recorded on 2013-05-28 in Karlsruhe (49 N), in daylight: the sun stood
+    between 25 and 60 degrees high, from the east through the south to the west."""
+    azimuth = np.deg2rad(90.0 - rng.uniform(70.0, 290.0))  # compass bearing to x-y angle
+    return float(azimuth), float(np.deg2rad(rng.uniform(25.0, 60.0)))
+
+
+def in_shadow(
+    xyz: np.ndarray,
+    casters: np.ndarray,
+    building: np.ndarray,
+    sun: tuple[float, float],
+    cell: float = 0.5,
+) -> np.ndarray:
+    """Points the sun does not reach (bool, N), on a height grid of every surface.
+
+    ``casters`` (M, 3): every surface point above the ground; ``building`` (M,) bool: those
+    of buildings, whose footprints (the cells their walls enclose) are solid up to their
+    walls' height, as a real house is. A point is in shadow when, marching towards the sun
+    from 1 m away, the grid rises above the ray.
+    """
+    from scipy import ndimage
+
+    shadow = np.zeros(len(xyz), dtype=bool)
+    if not len(xyz) or not len(casters):
+        return shadow
+    origin = np.minimum(xyz[:, :2].min(0), casters[:, :2].min(0)) - 2 * cell
+    keys = np.floor((casters[:, :2] - origin) / cell).astype(np.int64)
+    shape = tuple(keys.max(0) + 2)
+    height = np.zeros(shape)
+    np.maximum.at(height, (keys[:, 0], keys[:, 1]), casters[:, 2])
+    walls = np.zeros(shape, dtype=bool)
+    walls[keys[building, 0], keys[building, 1]] = True
+    interior = ndimage.binary_fill_holes(walls) & ~walls
+    regions, count = ndimage.label(interior)
+    if count:
+        ring = ndimage.grey_dilation(regions, size=3)  # each interior and its walls
+        wall_height = np.where(walls, height, 0.0)
+        tops = ndimage.maximum(wall_height, labels=ring, index=np.arange(1, count + 1))
+        height[interior] = np.asarray(tops)[regions[interior] - 1]
+    top = height.max()
+    azimuth, elevation = sun
+    step = np.array([np.cos(azimuth), np.sin(azimuth)]) * cell
+    rise = np.tan(elevation) * cell
+    active = np.flatnonzero(xyz[:, 2] < top)
+    k = 2  # from 1 m away: a surface does not shade itself
+    while len(active):
+        at = np.floor((xyz[active, :2] + k * step - origin) / cell).astype(np.int64)
+        inside = (at >= 0).all(1) & (at[:, 0] < shape[0]) & (at[:, 1] < shape[1])
+        ray = xyz[active, 2] + k * rise
+        hit = np.zeros(len(active), dtype=bool)
+        hit[inside] = height[at[inside, 0], at[inside, 1]] > ray[inside]
+        shadow[active[hit]] = True
+        active = active[~hit & (ray < top)]
+        k += 1
+    return shadow
 
 
 def box_labels(

@@ -34,9 +34,11 @@ from text2pos.synth.city import (
     build_street,
     hidden_by_cars,
     hidden_from_route,
+    in_shadow,
     make_styles,
     parked_cars,
     scan,
+    sun_direction,
 )
 from text2pos.synth.streets import drive, poses_from_route, street_network
 
@@ -63,6 +65,11 @@ def district(conf: SynthConfig, index: int, length_m: float) -> tuple[np.ndarray
     xyz, rgb, semantic, instance = points.arrays()
     solid = np.isin(semantic, [LABEL_IDS[name] for name in OCCLUDER_CLASSES])
     occluders = xyz[solid] if conf.line_of_sight else None  # every surface, scanned or not
+    if conf.shadow_brightness > 0:
+        above = xyz[:, 2] > 0.3  # everything standing on the ground casts a shadow
+        building = semantic[above] == LABEL_IDS["building"]
+        shaded = in_shadow(xyz, xyz[above], building, sun_direction(streams["sun"]))
+        rgb = np.where(shaded[:, None], rgb * conf.shadow_brightness, rgb).astype(np.uint8)
     keep = scan(xyz, route, rng, conf)
     xyz, rgb, semantic, instance = xyz[keep], rgb[keep], semantic[keep], instance[keep]
     seen = np.ones(len(xyz), dtype=bool)
