@@ -271,33 +271,53 @@ def demo_time() -> list[str]:
     return [*table(header, rows), "", source(timed)]
 
 
-# The cities of docs/dataset.md's realism tables, in order: (results file, label).
-REALISM_CITIES = [
-    ("realism_small.json", "`small`"),
+# The cities of docs/dataset.md's realism statistics, in order: (results file, label). The
+# statistics of the cities trained on before a statistic was recorded come from a rerun of
+# ``--stats-only`` on the same city (``*_stats.json``).
+KITTI360_LOS_CROWNS = "`kitti360` + `line_of_sight`, `street_tree_crown_m=10`"
+REALISM_STATS_CITIES = [
+    ("realism_small_stats.json", "`small`"),
     ("realism_small_house_width_m.json", "`small` + `house_width_m=8`"),
     ("realism_small_bushes_per_lot.json", "`small` + `bushes_per_lot=1`"),
     ("realism_small_shared_materials.json", "`small` + `shared_materials`"),
     ("realism_small_lighting_sigma.json", "`small` + `lighting_sigma=0.2`"),
     ("realism_small_parked_car_share.json", "`small` + `parked_car_share=0.5`"),
     ("realism_small_label_box_margin_m.json", "`small` + `label_box_margin_m=0.3`"),
-    ("realism_kitti360-small.json", "`kitti360-small` (all five)"),
+    ("realism_small_line_of_sight.json", "`small` + `line_of_sight`"),
+    ("realism_small_street_tree_crown_m.json", "`small` + `street_tree_crown_m=10`"),
+    ("realism_small_shadow_brightness.json", "`small` + `shadow_brightness=0.5`"),
+    ("realism_kitti360-small_stats.json", "`kitti360-small` (the first five)"),
     ("realism_full.json", "`full`"),
-    ("realism_kitti360.json", "`kitti360` (all five, the size of `full`)"),
+    ("realism_kitti360_stats.json", "`kitti360` (the first five, the size of `full`)"),
+    ("realism_kitti360_los_crowns.json", KITTI360_LOS_CROWNS),
+]
+# The cities the paper's method was trained on, in order.
+REALISM_CITIES = [
+    ("realism_small.json", "`small`"),
+    ("realism_kitti360-small.json", "`kitti360-small` (the first five)"),
+    ("realism_kitti360.json", "`kitti360` (the first five, the size of `full`)"),
+    ("realism_kitti360_los_crowns.json", KITTI360_LOS_CROWNS),
     ("realism_full_coarse.json", "`full`, retrieval trained alone"),
     ("realism_kitti360_coarse.json", "`kitti360`, retrieval trained alone"),
 ]
 
 
-def _realism_files() -> list[tuple[dict, str]]:
-    return [(load(f), label) for f, label in REALISM_CITIES if (RESULTS / f).exists()]
+def _realism_files(cities=REALISM_CITIES) -> list[tuple[dict, str]]:
+    return [(load(f), label) for f, label in cities if (RESULTS / f).exists()]
+
+
+def _triple(values: list[float] | None) -> str:
+    return "/".join(f"{v:.2f}" for v in values) if values else "-"
 
 
 def realism_stats() -> list[str]:
     """docs/dataset.md: model-free statistics of each city's test split."""
     rows, sources = [], []
-    for results, label in _realism_files():
+    for results, label in _realism_files(REALISM_STATS_CITIES):
         s = results["data"]["test"]
         c = s["consistent_cells"]
+        geometry = s.get("fine_geometry", {})
+        agrees = s.get("hint_color_agrees")
         rows.append(
             [
                 label,
@@ -309,6 +329,9 @@ def realism_stats() -> list[str]:
                 f"{c['only_one_share']:.2f}",
                 f"{s['distinct_hint_sentences']}",
                 f"{s['hint_chroma']['median']:.1f}",
+                f"{agrees:.3f}" if agrees is not None else "-",
+                _triple(geometry.get("matched_mean")),
+                _triple(geometry.get("class_direction_offset")),
             ]
         )
         sources.append(f"- {label}: " + source(results))
@@ -322,6 +345,9 @@ def realism_stats() -> list[str]:
         "descriptions with one such cell",
         "distinct hints",
         "hint chroma (median)",
+        "hint colour = its cell object's",
+        "true matches: mean of centres, within 2/5/10 m (paper, predicted matches: 0.15/0.62/0.97)",
+        "true matches + class-and-direction mean offset (paper's matching oracle: 0.34/0.91/1.00)",
     ]
     return [*table(header, rows), "", *sources]
 

@@ -494,3 +494,51 @@ def test_held_out_colours_left_out_follow_the_share():
     assert said(0.0) == 1.0
     assert said(1.0) == 0.0
     assert abs(said(HELD_OUT_OMIT_COLOR) - (1 - HELD_OUT_OMIT_COLOR)) < 0.04
+
+
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        # decimals and "approx." do not end a sentence
+        ("A tree stands 6.7 m to the north.", [("vegetation", None, "south")]),
+        ("A bin approx. 5 m east.", [("trash bin", None, "west")]),
+        # compass letters: capitals anywhere, lower case after "just", "the", a distance...
+        ("Sign NE, bus shelter N.", [("traffic sign", None, "south"), ("stop", None, "south")]),
+        ("road rite N of me", [("road", None, "south")]),
+        ("road is just n of me", [("road", None, "south")]),
+        ("tall apt blocks to the s", [("building", None, "north")]),
+        ("2 poles like 4m e", [("pole", None, "west")]),
+        ("a bin nw", [("trash bin", None, "south")]),
+        # ...but "n" for "and" is no direction
+        ("a sign n a bin", [("traffic sign", None, None), ("trash bin", None, None)]),
+        # shorthand and misspellings
+        (
+            "on the pavemnt, grey bldg to my east",
+            [("sidewalk", None, "on-top"), ("building", "gray", "west")],
+        ),
+        ("trafic light just w", [("traffic light", None, "east")]),
+        ("on the rd", [("road", None, "on-top")]),
+        ("a carpark to my west", [("parking", None, "east")]),
+        # "on east side", without "the"
+        ("The road is on east side.", [("road", None, "west")]),
+    ],
+)
+def test_hurried_and_report_writing(text, expected):
+    assert read(text) == expected
+
+
+def test_english_words_are_not_misspellings():
+    from text2pos.language.reader import _misspelt
+
+    for word in ("west", "edge", "lies", "sort", "round", "storeys", "starts", "hence", "area"):
+        assert _misspelt(word) is None, word
+    assert _misspelt("pavemnt") == "pavement" and _misspelt("sidewlk") == "sidewalk"
+    assert _misspelt("pvmnt") == "pavement"  # the vowels left out
+
+
+def test_spans_point_at_the_words_as_written():
+    text = "on the pavemnt, big bldg NE"
+    reading = read_description(text)
+    assert [text[h.start : h.end] for h in reading.hints] == [h.text for h in reading.hints]
+    assert [h.text for h in reading.hints] == ["pavemnt", "big bldg"]
+    assert reading.hints[1].relation == "south"

@@ -26,6 +26,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
+from pathlib import Path
 
 from text2pos.errors import InputError
 from text2pos.language.lexicon import (
@@ -140,8 +141,8 @@ _CUES: list[tuple[str, re.Pattern]] = [
         # 10 m north", "on the north side there is a pavement".
         ("ego", rf"\b(?:to|towards?)\s+the\s+{_DIR}\b(?!\s+(?:of|from)\b)"),
         ("ego", rf"\b{_UNIT_WORD}\s+(?:away\s+)?{_DIR}\b(?!\s+(?:of|from)\b)"),
-        ("ego", rf"\bon\s+the\s+{_DIR}\s+side\b(?!\s+of\b)"),
-        ("ego", rf"\b(?:on|at|in)\s+the\s+{_DIR}\b(?!\s+(?:of|from|side)\b)"),
+        ("ego", rf"\b(?:on\s+)?(?:the\s+)?{_DIR}\s+side\b(?!\s+of\b)"),
+        ("ego", rf"\b(?:on|at|in)\s+(?:the\s+)?{_DIR}\b(?!\s+(?:of|from|side)\b)"),
         ("ego", rf"\b(?:further|farther)\s+(?:to\s+the\s+)?{_DIR}\b(?!\s+(?:of|from)\b)"),
         # A bare direction is seen from the speaker too: "just east is the road", "a
         # building north-west".
@@ -220,7 +221,14 @@ _UNIT_M = {
     **dict.fromkeys(("step", "steps"), 0.75),
 }
 _CLAUSE = re.compile(r",|;|:|\band\b|\bbut\b|\bwhile\b|\bwhereas\b|\bwith\b", re.IGNORECASE)
-_SENTENCE = re.compile(r"[^.!?;\n]+")
+# A full stop ends a sentence, but not in "6.5 m" or after "approx." / "e.g.".
+_ABBREVIATIONS = ("approx", "appr", "ca", "circa", "e.g", "i.e", "eg", "ie", "nr", "vs", "etc")
+_SENTENCE = re.compile(
+    r"(?:[^.!?;\n]|(?<=\d)\.(?=\d)|(?<=\b[a-z])\.(?=[a-z]\.)|"
+    + "|".join(rf"(?<=\b{re.escape(a)})\." for a in _ABBREVIATIONS)
+    + ")+",
+    re.IGNORECASE,
+)
 # Words that carry no object, relation or distance: not reported as skipped.
 _FUNCTION_WORDS = frozenset(
     "a an the another other is am are was be being there here it its this that these those "
@@ -239,6 +247,133 @@ _LOCATIVE_START = re.compile(r"\s*(?:just|right|directly|immediately|over)?\s*",
 _NAMING_ONLY = re.compile(r"[\s,.!]*(?:(?:a|an|the|some|just)\s+)?[\s,.!]*", re.IGNORECASE)
 _SUBJECT = re.compile(r"\b(?:i|i'm|im|we|we're|my\s+feet)\b", re.IGNORECASE)
 _SPEAKER = re.compile(r"\b(?:i|i'm|im|me|my|we|we're|us|our)\b", re.IGNORECASE)
+
+
+# Shorthand of hurried typing, word for word (whole words, any case).
+_SHORTHAND = {
+    "bldg": "building",
+    "bldgs": "buildings",
+    "bldng": "building",
+    "blding": "building",
+    "rd": "road",
+    "apt": "apartment",
+    "apts": "apartments",
+    "carpark": "car park",
+    "carparks": "car parks",
+    "sth": "south",
+    "nth": "north",
+}
+_COMPASS_SHORT = {
+    "n": "north",
+    "s": "south",
+    "e": "east",
+    "w": "west",
+    "ne": "north-east",
+    "nw": "north-west",
+    "se": "south-east",
+    "sw": "south-west",
+}
+# A compass letter in lower case is a word elsewhere ("n" for "and", "w" for "with"): it is
+# read as a direction only after one of these words or a distance, or before "of me",
+# "side" or the end of a clause.
+_LETTER_BEFORE = re.compile(
+    r"(?:\b(?:just|jus|rite|right|the|to|due|towards?|far|further|bit|more|of|is|on|at)"
+    r"|\d\s*(?:m|metres?|meters?))\s+$|\d\s*m$",
+    re.IGNORECASE,
+)
+_LETTER_AFTER = re.compile(r"^\s*(?:of\b|side\b|[.,;:!?)]|$)", re.IGNORECASE)
+_TOKEN = re.compile(r"[A-Za-z]+")
+
+
+def _fuzzy_words() -> dict[str, str]:
+    """The single words the reader knows (class, colour and direction words), which
+    misspellings are matched against."""
+    words = {w for phrase in _PHRASES for w in phrase.split()}
+    words |= set(COLOR_RGB) | set(COMPASS)
+    return {w: w for w in words if w.isalpha() and len(w) >= 4}
+
+
+_KNOWN = _fuzzy_words()
+_ENGLISH = frozenset(
+    line.strip()
+    for line in (Path(__file__).parent / "english_words.txt").read_text().splitlines()[1:]
+)
+
+
+def _one_edit(a: str, b: str) -> bool:
+    """``a`` is ``b`` with one letter left out or added, or two neighbours swapped (the
+    typing slips; a different letter is a different word: "hence" is not "fence")."""
+    if len(a) == len(b) - 1:
+        return any(b[:i] + b[i + 1 :] == a for i in range(len(b)))
+    if len(a) == len(b) + 1:
+        return any(a[:i] + a[i + 1 :] == b for i in range(len(a)))
+    if len(a) == len(b):
+        diff = [i for i in range(len(a)) if a[i] != b[i]]
+        return (
+            len(diff) == 2
+            and diff[1] == diff[0] + 1
+            and a[diff[0]] == b[diff[1]]
+            and a[diff[1]] == b[diff[0]]
+        )
+    return False
+
+
+def _is_english(word: str) -> bool:
+    """A word of English, or one inflected from one ("storeys", "poles", "parked")."""
+    if word in _ENGLISH:
+        return True
+    for ending in ("s", "es", "ed", "d", "ing", "ly", "er", "y"):
+        if word.endswith(ending) and word[: -len(ending)] in _ENGLISH:
+            return True
+    return False
+
+
+@lru_cache(maxsize=4096)
+def _misspelt(word: str) -> str | None:
+    """The word the reader knows that an unknown word misspells ("pavemnt", "trafic",
+    "pvmnt"), or None: one slip (``_one_edit``), or the known word without its vowels. A
+    word of English is never a misspelling."""
+    lower = word.lower()
+    if len(lower) < 4 or lower in _KNOWN or lower in _PHRASES or _is_english(lower):
+        return None
+    near = {k for k in _KNOWN if len(lower) >= 5 and _one_edit(lower, k)}
+    if not near and not re.search(r"[aeiou]", lower[1:]):
+        near = {k for k in _KNOWN if k[0] + re.sub(r"[aeiou]", "", k[1:]) == lower}
+    return next(iter(near)) if len(near) == 1 else None
+
+
+def _normalize(text: str) -> tuple[str, list[int]]:
+    """The text with shorthand, compass letters and misspelt words spelled out, and for
+    each of its characters (and its end) the offset in ``text``, so that spans map back."""
+    out, back, last = [], [], 0
+    for m in _TOKEN.finditer(text):
+        word = m.group(0)
+        lower = word.lower()
+        new = _SHORTHAND.get(lower)
+        if new is None and lower in _COMPASS_SHORT:
+            upper = word.isupper() and (len(word) == 2 or word in "NSEW")
+            is_word = len(word) == 1 and word in ("I", "a", "A")
+            letter_ok = _LETTER_BEFORE.search(text[: m.start()]) or _LETTER_AFTER.match(
+                text[m.end() :]
+            )
+            if (
+                not is_word
+                and text[m.end() : m.end() + 1] != "-"
+                and (upper or len(word) == 2 or letter_ok)
+            ):
+                new = _COMPASS_SHORT[lower]
+        if new is None:
+            new = _misspelt(word)
+        if new is None:
+            continue
+        out.append(text[last : m.start()])
+        back.extend(range(last, m.start()))
+        out.append(new)
+        back.extend([m.start()] * len(new))
+        last = m.end()
+    out.append(text[last:])
+    back.extend(range(last, len(text) + 1))
+    return "".join(out), back
 
 
 @dataclass(frozen=True)
@@ -768,6 +903,7 @@ def read_description(text: str, heading: str | None = None) -> Reading:
         raise InputError(f"description: {len(text)} characters, at most {MAX_CHARACTERS}")
     if heading is not None and heading not in COMPASS:
         raise InputError(f"heading: {heading!r} is not one of {', '.join(COMPASS)}")
+    original, (text, back) = text, _normalize(text)
     sentences = [m for m in _SENTENCE.finditer(text) if m.group(0).strip()]
     if not sentences:
         raise InputError(f"description: empty text; describe what is around you, e.g. {EXAMPLE!r}")
@@ -788,6 +924,13 @@ def read_description(text: str, heading: str | None = None) -> Reading:
         o = m.start()
         hints += [replace(h, start=h.start + o, end=h.end + o) for h in found]
         skipped += [(a + o, b + o) for a, b in missed]
+    # spans in the words as written
+    hints = [
+        replace(h, start=back[h.start], end=back[h.end], text=original[back[h.start] : back[h.end]])
+        for h in hints
+    ]
+    skipped = [(back[a], back[b]) for a, b in skipped]
+    text = original
     if len(hints) > MAX_HINTS:
         raise InputError(f"description: {len(hints)} objects named, at most {MAX_HINTS}")
     if not hints:
