@@ -239,11 +239,28 @@ def read(text, heading=None):
         ("Middle of a green road.", [("road", "green", "on-top")]),
         ("Green parking lot under me.", [("parking", "green", "on-top")]),
         ("I'm at the entrance to a car park.", [("parking", None, "on-top")]),
-        # "one ..." after a plural is about one of them, not the plural
+        # "one ..." after a plural is one of them, with its own direction
         (
             "I'm between two lamps, one to the north and one to the south.",
-            [("lamp", None, None)],
+            [("lamp", None, None), ("lamp", None, "south"), ("lamp", None, "north")],
         ),
+        # "another one", "a grey one" after a sentence naming the class; "another" alone
+        (
+            "A traffic light to the north-east and another one south-west.",
+            [("traffic light", None, "south"), ("traffic light", None, "north")],
+        ),
+        (
+            "There are tall buildings. A grey one is just south of me, another one to my west.",
+            [("building", None, None), ("building", "gray", "north"), ("building", None, "east")],
+        ),
+        (
+            "A tree a few metres east and another to the west.",
+            [("vegetation", None, "west"), ("vegetation", None, "east")],
+        ),
+        # a number, "one metre" and "no one" name nothing more
+        ("One tree to my north.", [("vegetation", None, "south")]),
+        ("No one is here but a bin to my east.", [("trash bin", None, "west")]),
+        ("A pole one metre east of me.", [("pole", None, "west")]),
         # where an object located from the speaker stands
         (
             "A building stands two metres east of me, on dark grey ground.",

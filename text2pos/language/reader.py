@@ -84,6 +84,22 @@ _MENTION = re.compile(
     re.IGNORECASE,
 )
 _COLOR_PHRASE = rf"(?:(?P<modifier>{_MODIFIER})[\s-]+)?{_COLORS}"
+# "another one", "a grey one", "the nearest one", "one more", "a third", "another": one
+# more object of the class named last. Not "one tree" or "one metre" (a number), "one of"
+# or "no one".
+_UNITS_AFTER = (
+    r"(?:m|metres?|meters?|foot|feet|steps?|yards?|or\s+(?:two|three|so)|and\s+a\s+half|of|more\s+(?:[a-z'-]+\s+){0,2}(?:"
+    + _CLASS
+    + r"))\b"
+)
+_ANAPHOR = re.compile(
+    rf"(?<!\bno\s)\b(?:(?:a|an|the|another|other|this|that)\s+)?"
+    rf"(?:(?P<modifier>{_MODIFIER})[\s-]+)?(?:{_COLORS}\s+)?"
+    rf"(?:(?:{_ADJECTIVE}|nearest|closest|next|second|third|fourth|last|other|far|further)\s+){{0,2}}"
+    rf"(?:one(?:'s)?\b(?!\s*(?:{_UNITS_AFTER}))(?!\s+(?:[a-z'-]+\s+){{0,2}}(?:{_CLASS})\b)"
+    rf"(?:\s+more\b)?|(?:another|a\s+(?:second|third|fourth))\b(?!\s+(?:[a-z'-]+\s+){{0,2}}(?:{_CLASS}|one)\b))",
+    re.IGNORECASE,
+)
 # A colour said apart from its object: "a bus stop, a dark grey one", "bollards, both
 # green", "the sidewalk on the south side is dark grey".
 # (kind, pattern); kinds: "one" (of the singular object before it), "all" (of the object
@@ -460,14 +476,17 @@ class _Cue:
 class _Mention:
     start: int
     end: int
-    name: str  # the class name as written
+    name: str  # the class name as written (of its antecedent, for "another one")
     colors: list[str]
     modifier: str | None
+    apposition: bool = False  # "a grey one" after "two bins,": describes, names nothing
 
 
-def _mentions(sentence: str) -> list[_Mention]:
+def _mentions(sentence: str, antecedent: str | None = None) -> list[_Mention]:
     """The object mentions of a sentence; a name right before another ("office tower",
-    "no-parking sign") is a compound whose last name is the head."""
+    "no-parking sign") is a compound whose last name is the head. "another one", "a grey
+    one" name one more of the object named last (``antecedent``: the class named last
+    before the sentence), unless they only describe it ("two bins, a grey one and...")."""
     out: list[_Mention] = []
     for m in _MENTION.finditer(sentence):
         colors = [g for g in (m.group("color1"), m.group("color2")) if g]
@@ -477,7 +496,28 @@ def _mentions(sentence: str) -> list[_Mention]:
             head = out.pop()
             mention = _Mention(head.start, m.end(), m.group("name"), head.colors, head.modifier)
         out.append(mention)
-    return out
+    anaphors = []
+    for m in _ANAPHOR.finditer(sentence):
+        if any(m.start() < o.end and o.start < m.end() for o in out):
+            continue
+        named = [o for o in out + anaphors if o.end <= m.start()]
+        name = named[-1].name if named else antecedent
+        if name is None:
+            continue
+        between = sentence[named[-1].end : m.start()] if named else "x"
+        describes = m.group("color1") is not None  # "a grey one"; "one north" counts
+        if describes and (
+            re.fullmatch(r"[\s,]*(?:and\s*)?", between, re.IGNORECASE)
+            or (anaphors and named[-1] is anaphors[-1] and anaphors[-1].apposition)
+        ):
+            # an apposition describes the object before it: not one more
+            anaphors.append(_Mention(m.start(), m.end(), name, [], None, apposition=True))
+            continue
+        colors = [g for g in (m.group("color1"), m.group("color2")) if g]
+        modifier = m.group("modifier").lower() if m.group("modifier") else None
+        anaphors.append(_Mention(m.start(), m.end(), name, colors, modifier))
+    out += [a for a in anaphors if not a.apposition]
+    return sorted(out, key=lambda o: o.start)
 
 
 def _cues(sentence: str, taken: list[tuple[int, int]]) -> list[_Cue]:
@@ -548,8 +588,8 @@ class _Parse:
         return self.sentence[slice(*self.clauses[c])]
 
 
-def _parse(sentence: str) -> _Parse:
-    mentions = _mentions(sentence)
+def _parse(sentence: str, antecedent: str | None = None) -> _Parse:
+    mentions = _mentions(sentence, antecedent)
     heading_spans = [(m.start(), m.end()) for m in _HEADING.finditer(sentence)]
     looking = None
     for m in _LOOKING.finditer(sentence):
@@ -591,7 +631,7 @@ def _read_sentence(
     relation of the last hint of the sentences before it, if any (what "behind it" refers
     to at a sentence's start). Cached: descriptions repeat sentences ("I'm on the
     pavement.", every template hint), and reading one is the reader's whole cost."""
-    p = _parse(sentence)
+    p = _parse(sentence, before[1] if before else None)
     hints: list[Hint] = []
     kinds: list[str | None] = []  # the kind of cue each hint took
     elsewhere: list[bool] = []  # whether that cue stands in another clause
@@ -887,6 +927,11 @@ def _metres(value: str, unit: str) -> float:
     return round(number * _UNIT_M[unit.lower()], 2)
 
 
+def _name_of(hint: Hint) -> str:
+    """A name of the hint's class the lexicon reads back (the class name itself)."""
+    return hint.class_name
+
+
 def read_description(text: str, heading: str | None = None) -> Reading:
     """The hints of a description in any English words.
 
@@ -919,7 +964,9 @@ def read_description(text: str, heading: str | None = None) -> Reading:
         heading = stated[-1]
     hints, skipped = [], []
     for m in sentences:
-        before = (hints[-1].relation,) if hints else None
+        # the last hint before the sentence: where it is ("behind it") and what it is
+        # ("another one"), as the class name of its words
+        before = (hints[-1].relation, _name_of(hints[-1])) if hints else None
         found, missed = _read_sentence(m.group(0), heading, before)
         o = m.start()
         hints += [replace(h, start=h.start + o, end=h.end + o) for h in found]
