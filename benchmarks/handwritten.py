@@ -21,7 +21,12 @@ recall at k=1/5/10 within 5/10/15 m for three texts at the same positions: the h
 descriptions through the reader, the same hints as annotated (a perfect reader), and the
 dataset's template description of the position.
 
+Batches by independent writers (``benchmarks/writers.py``; ``--files`` several) are reported
+each alone, per writing style and all together.
+
     python benchmarks/handwritten.py --data data_full --coarse RUN/coarse.pt --fine RUN/fine.pt
+    python benchmarks/handwritten.py --data DATA --coarse RUN/coarse.pt --fine RUN/fine.pt \\
+        --files benchmarks/data/writers/kitti360_test_b1.jsonl --out OUT.json
 """
 
 from __future__ import annotations
@@ -83,13 +88,9 @@ def errors(localizer: Localizer, items: list[dict], texts: list[list[str] | None
     return out
 
 
-def main() -> None:
-    parser = models_parser(__doc__)
-    parser.add_argument("--file", default=str(HERE / "data" / "handwritten_full_test.jsonl"))
-    parser.add_argument("--out", default="benchmarks/results/handwritten.json")
-    args = parser.parse_args()
-    items = load(Path(args.file))
-    localizer = Localizer.load(Path(args.data), Path(args.coarse), Path(args.fine), split="test")
+def report(localizer: Localizer, data: Path, items: list[dict]) -> dict:
+    """The reader's accuracy and the recall of the three texts (as read, as annotated, the
+    template of the same positions) on ``items``."""
     right = {"class": 0, "color": 0, "relation": 0, "all": 0, "hints": 0}
     read_texts: list[list[str] | None] = []
     refused, extra, wrong = 0, 0, []
@@ -118,35 +119,73 @@ def main() -> None:
     scenes: dict[str, Scene] = {}
     template = []
     for item in items:
-        scene = scenes.setdefault(item["scene"], Scene(Path(args.data), item["scene"]))
+        scene = scenes.setdefault(item["scene"], Scene(data, item["scene"]))
         d = int(np.flatnonzero(scene.queries["desc_pose"] == item["pose_index"])[0])
         template.append([str(t) for t in scene.queries["hint_text"][d]])
     rows = {
-        "hand-written, read": errors(localizer, items, read_texts),
-        "hand-written, as annotated": errors(localizer, items, annotated),
+        "as written, read": errors(localizer, items, read_texts),
+        "as written, a perfect reader": errors(localizer, items, annotated),
         "template, same positions": errors(localizer, items, template),
     }
     recall = {name: recall_at(e, TOP_K, THRESHOLDS_M) for name, e in rows.items()}
     total = right.pop("hints")
-    accuracy = {key: value / max(total, 1) for key, value in right.items()}
-    print(f"{len(items)} descriptions, {total} hints; refused {refused}; extra hints read {extra}")
-    print("reader per hint:", {k: round(v, 3) for k, v in accuracy.items()})
+    return {
+        "descriptions": len(items),
+        "hints": total,
+        "refused": refused,
+        "extra_hints": extra,
+        "hint_accuracy": {key: value / max(total, 1) for key, value in right.items()},
+        "recall": recall,
+        "not_read_right": wrong,
+    }
+
+
+def _show(name: str, r: dict) -> None:
+    a = r["hint_accuracy"]
+    print(
+        f"{name}: {r['descriptions']} descriptions, {r['hints']} hints, refused "
+        f"{r['refused']}; reader all three right {a['all']:.3f} (class {a['class']:.3f}, "
+        f"colour {a['color']:.3f}, relation {a['relation']:.3f})"
+    )
     print("| text | within 5 m | within 10 m | within 15 m |")
     print("|---|---|---|---|")
-    for name, r in recall.items():
-        cells = ["/".join(f"{r[str(k)][f'{e:g}']:.2f}" for k in TOP_K) for e in THRESHOLDS_M]
-        print(f"| {name} | " + " | ".join(cells) + " |")
+    for text, rec in r["recall"].items():
+        cells = ["/".join(f"{rec[str(k)][f'{e:g}']:.2f}" for k in TOP_K) for e in THRESHOLDS_M]
+        print(f"| {text} | " + " | ".join(cells) + " |")
+
+
+def main() -> None:
+    parser = models_parser(__doc__)
+    parser.add_argument(
+        "--files",
+        nargs="+",
+        default=[str(HERE / "data" / "handwritten_full_test.jsonl")],
+        help="batches of descriptions; each is reported alone, by style, and all together",
+    )
+    parser.add_argument("--split", default="test", help="the split the positions are in")
+    parser.add_argument("--out", default="benchmarks/results/handwritten.json")
+    args = parser.parse_args()
+    data = Path(args.data)
+    batches = {Path(f).stem: load(Path(f)) for f in args.files}
+    localizer = Localizer.load(data, Path(args.coarse), Path(args.fine), split=args.split)
+    everything = [item for items in batches.values() for item in items]
+    results = {"all": report(localizer, data, everything)}
+    if len(batches) > 1:
+        results["per_batch"] = {
+            name: report(localizer, data, items) for name, items in batches.items()
+        }
+    styles = sorted({str(i["style"]) for i in everything if i.get("style")})
+    if styles:
+        results["per_style"] = {
+            style: report(localizer, data, [i for i in everything if i.get("style") == style])
+            for style in styles
+        }
+    _show("all", results["all"])
+    for group in ("per_batch", "per_style"):
+        for name, r in results.get(group, {}).items():
+            _show(name, r)
     write_results(
-        {
-            **machine(),
-            "descriptions": len(items),
-            "hints": total,
-            "refused": refused,
-            "extra_hints": extra,
-            "hint_accuracy": accuracy,
-            "recall": recall,
-            "not_read_right": wrong,
-        },
+        {**machine(), "files": [str(f) for f in args.files], "split": args.split, **results},
         Path(args.out),
     )
 

@@ -249,3 +249,81 @@ def test_train_or_reuse_trains_only_what_changed(tmp_path, monkeypatch):
     new_pointnet = {**confs, "pointnet": config.replace(confs["pointnet"], seed=1)}
     common.train_or_reuse(tmp_path, tmp_path, new_pointnet, ("pointnet", "coarse"))
     assert calls == ["pointnet", "coarse"]  # the stages on top of a new PointNet++
+
+
+def test_handwritten_reports_batches_and_styles(tiny_data, tiny_models, tmp_path):
+    """Descriptions that are the template's own sentences: the three texts localize alike,
+    the reader gets every hint, and each batch and style is reported."""
+    from text2pos.dataset.schema import Scene, read_splits
+    from text2pos.labels import CLASS_NAMES, COLOR_NAMES
+
+    scene_name = read_splits(tiny_data)["val"][0]
+    q = Scene(tiny_data, scene_name).queries
+    items = []
+    for d in range(min(6, len(q["desc_pose"]))):
+        p = int(q["desc_pose"][d])
+        if any(i["pose_index"] == p for i in items):
+            continue
+        text, hints = "", []
+        for h, sentence in enumerate(q["hint_text"][d]):
+            start = len(text) + sentence.index(" a ") + 3
+            hints.append(
+                {
+                    "span": [start, len(text) + len(sentence) - 1],
+                    "text": sentence[start - len(text) : -1],
+                    "class": CLASS_NAMES[q["hint_class"][d, h]],
+                    "color": COLOR_NAMES[q["hint_color"][d, h]],
+                    "relation": ("north", "east", "south", "west", "on-top")[
+                        q["hint_direction"][d, h]
+                    ],
+                }
+            )
+            text += sentence + " "
+        items.append(
+            {
+                "scene": scene_name,
+                "pose_index": p,
+                "pose_xy": q["pose_xy"][p].tolist(),
+                "heading": None,
+                "description": text,
+                "style": "the template" if len(items) % 2 else "the template again",
+                "hints": hints,
+            }
+        )
+    files = []
+    for k in (1, 2):
+        path = tmp_path / f"batch{k}.jsonl"
+        path.write_text("".join(json.dumps(i) + "\n" for i in items[k - 1 :: 2]))
+        files.append(str(path))
+    out = tmp_path / "hw.json"
+    coarse, fine = tiny_models
+    result = subprocess.run(
+        [
+            sys.executable,
+            str(BENCHMARKS / "handwritten.py"),
+            "--data",
+            str(tiny_data),
+            "--coarse",
+            str(coarse),
+            "--fine",
+            str(fine),
+            "--split",
+            "val",
+            "--files",
+            *files,
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert result.returncode == 0, result.stderr
+    r = json.loads(out.read_text())
+    assert set(r["per_batch"]) == {"batch1", "batch2"}
+    assert set(r["per_style"]) == {"the template", "the template again"}
+    assert r["all"]["descriptions"] == len(items) and r["all"]["refused"] == 0
+    assert r["all"]["hint_accuracy"]["all"] == 1.0
+    recall = r["all"]["recall"]
+    assert recall["as written, read"] == recall["as written, a perfect reader"]
+    assert recall["as written, a perfect reader"] == recall["template, same positions"]
