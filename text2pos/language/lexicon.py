@@ -71,7 +71,16 @@ CLASS_WORDS: dict[str, tuple[str, ...]] = {
     ),
     "garage": ("garage", "carport", "shed", "car port"),
     "stop": ("bus stop", "tram stop", "bus shelter", "stop"),
-    "smallpole": ("small pole", "bollard", "short post", "little pole", "low post", "short pole"),
+    "smallpole": (
+        "small pole",
+        "bollard",
+        "short post",
+        "little pole",
+        "low post",
+        "short pole",
+        "small post",
+        "little post",
+    ),
     "lamp": (
         "lamp",
         "street lamp",
