@@ -254,6 +254,7 @@ def test_train_or_reuse_trains_only_what_changed(tmp_path, monkeypatch):
 def test_handwritten_reports_batches_and_styles(tiny_data, tiny_models, tmp_path):
     """Descriptions that are the template's own sentences: the three texts localize alike,
     the reader gets every hint, and each batch and style is reported."""
+    from text2pos.dataset.descriptions import DIRECTIONS
     from text2pos.dataset.schema import Scene, read_splits
     from text2pos.labels import CLASS_NAMES, COLOR_NAMES
 
@@ -273,9 +274,7 @@ def test_handwritten_reports_batches_and_styles(tiny_data, tiny_models, tmp_path
                     "text": sentence[start - len(text) : -1],
                     "class": CLASS_NAMES[q["hint_class"][d, h]],
                     "color": COLOR_NAMES[q["hint_color"][d, h]],
-                    "relation": ("north", "east", "south", "west", "on-top")[
-                        q["hint_direction"][d, h]
-                    ],
+                    "relation": DIRECTIONS[q["hint_direction"][d, h]],
                 }
             )
             text += sentence + " "
