@@ -100,16 +100,8 @@ VOXEL_SIZE_M: dict[str, float] = {
 }
 
 # The small instance classes: kept from 25 points, and boxed by KITTI-360's annotators.
-SMALL_INSTANCE_CLASSES: tuple[str, ...] = (
-    "pole",
-    "traffic light",
-    "traffic sign",
-    "stop",
-    "smallpole",
-    "lamp",
-    "trash bin",
-    "vending machine",
-    "box",
+SMALL_INSTANCE_CLASSES: tuple[str, ...] = tuple(
+    name for name in INSTANCE_CLASSES if name not in ("building", "garage")
 )
 
 # Minimum points for an object (after downsampling) to be kept.

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from text2pos.dataset.descriptions import DIRECTIONS
 from text2pos.labels import CLASS_NAMES, COLOR_NAMES, color_name
 
 
@@ -237,16 +238,13 @@ def fine_geometry(train_scenes: list, eval_scenes: list, cell_size_m: float) -> 
     could reach with the true matches: a floor for the paper's matching oracle. Descriptions
     with no matched hint count as misses. ``*_scenes``: ``schema.Scene`` lists.
     """
-    num_directions = int(max(s.queries["hint_direction"].max(initial=0) for s in train_scenes)) + 1
-    bins = len(CLASS_NAMES) * max(num_directions, 5)
+    bins = len(CLASS_NAMES) * len(DIRECTIONS)
 
     def hints(scenes):
         keys, offsets, matched = [], [], []
         for scene in scenes:
             q = scene.queries
-            keys.append(
-                q["hint_class"].astype(np.int64) * max(num_directions, 5) + q["hint_direction"]
-            )
+            keys.append(q["hint_class"].astype(np.int64) * len(DIRECTIONS) + q["hint_direction"])
             offsets.append(q["hint_best_offset_center"] * cell_size_m)
             matched.append(q["hint_cell_object"] >= 0)
         return np.concatenate(keys), np.concatenate(offsets), np.concatenate(matched)

@@ -301,15 +301,13 @@ _LETTER_AFTER = re.compile(r"^\s*(?:of\b|side\b|[.,;:!?)]|$)", re.IGNORECASE)
 _TOKEN = re.compile(r"[A-Za-z]+")
 
 
-def _fuzzy_words() -> dict[str, str]:
-    """The single words the reader knows (class, colour and direction words), which
-    misspellings are matched against."""
-    words = {w for phrase in _PHRASES for w in phrase.split()}
-    words |= set(COLOR_RGB) | set(COMPASS)
-    return {w: w for w in words if w.isalpha() and len(w) >= 4}
-
-
-_KNOWN = _fuzzy_words()
+# The single words the reader knows (class, colour and direction words), which misspellings
+# are matched against.
+_KNOWN = frozenset(
+    w
+    for w in {*(w for phrase in _PHRASES for w in phrase.split()), *COLOR_RGB, *COMPASS}
+    if w.isalpha() and len(w) >= 4
+)
 _ENGLISH = frozenset(
     line.strip()
     for line in (Path(__file__).parent / "english_words.txt").read_text().splitlines()[1:]
@@ -368,15 +366,10 @@ def _normalize(text: str) -> tuple[str, list[int]]:
         new = _SHORTHAND.get(lower)
         if new is None and lower in _COMPASS_SHORT:
             upper = word.isupper() and (len(word) == 2 or word in "NSEW")
-            is_word = len(word) == 1 and word in ("I", "a", "A")
             letter_ok = _LETTER_BEFORE.search(text[: m.start()]) or _LETTER_AFTER.match(
                 text[m.end() :]
             )
-            if (
-                not is_word
-                and text[m.end() : m.end() + 1] != "-"
-                and (upper or len(word) == 2 or letter_ok)
-            ):
+            if text[m.end() : m.end() + 1] != "-" and (upper or len(word) == 2 or letter_ok):
                 new = _COMPASS_SHORT[lower]
         if new is None:
             new = _misspelt(word)
@@ -927,11 +920,6 @@ def _metres(value: str, unit: str) -> float:
     return round(number * _UNIT_M[unit.lower()], 2)
 
 
-def _name_of(hint: Hint) -> str:
-    """A name of the hint's class the lexicon reads back (the class name itself)."""
-    return hint.class_name
-
-
 def read_description(text: str, heading: str | None = None) -> Reading:
     """The hints of a description in any English words.
 
@@ -965,8 +953,8 @@ def read_description(text: str, heading: str | None = None) -> Reading:
     hints, skipped = [], []
     for m in sentences:
         # the last hint before the sentence: where it is ("behind it") and what it is
-        # ("another one"), as the class name of its words
-        before = (hints[-1].relation, _name_of(hints[-1])) if hints else None
+        # ("another one"), by its class name
+        before = (hints[-1].relation, hints[-1].class_name) if hints else None
         found, missed = _read_sentence(m.group(0), heading, before)
         o = m.start()
         hints += [replace(h, start=h.start + o, end=h.end + o) for h in found]

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from text2pos.config import SynthConfig
@@ -635,8 +636,6 @@ def in_shadow(
     walls' height, as a real house is. A point is in shadow when, marching towards the sun
     from 1 m away, the grid rises above the ray.
     """
-    from scipy import ndimage
-
     shadow = np.zeros(len(xyz), dtype=bool)
     if not len(xyz) or not len(casters):
         return shadow

@@ -63,8 +63,9 @@ def district(conf: SynthConfig, index: int, length_m: float) -> tuple[np.ndarray
         build_street(points, rng, streets.polylines[e], styles[style_of[e]], conf.density_near)
     build_junctions(points, rng, streets, np.unique(streets.edges[driven]), conf.density_near)
     xyz, rgb, semantic, instance = points.arrays()
-    solid = np.isin(semantic, [LABEL_IDS[name] for name in OCCLUDER_CLASSES])
-    occluders = xyz[solid] if conf.line_of_sight else None  # every surface, scanned or not
+    occluders = None
+    if conf.line_of_sight:  # every solid surface, scanned or not
+        occluders = xyz[np.isin(semantic, [LABEL_IDS[name] for name in OCCLUDER_CLASSES])]
     if conf.shadow_brightness > 0:
         above = xyz[:, 2] > 0.3  # everything standing on the ground casts a shadow
         building = semantic[above] == LABEL_IDS["building"]
