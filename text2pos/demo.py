@@ -1,6 +1,7 @@
 """``text2pos demo``: the whole chain on the embedded default, in minutes on 2 CPU cores.
 
-small synthetic city -> dataset -> PointNet++ pretraining -> coarse and fine training
+small synthetic city (with the realism of the ``kitti360`` presets: ``kitti360-small``)
+-> dataset -> PointNet++ pretraining -> coarse and fine training
 (``best`` presets, fewer epochs) -> the answers' calibration on the validation split ->
 evaluation on the test split -> a picture of one query
 with its top-3 cells -> how to call ``localize`` on the result.
@@ -25,6 +26,9 @@ from text2pos.localize import Localizer
 from text2pos.synth import generate
 from text2pos.training import coarse, fine, pretrain
 
+# The small city with the real causes of difficulty that the headline figures' city has
+# (docs/dataset.md, "A city as hard as KITTI-360"); until 2026-12-18 the demo used `small`.
+DEMO_CITY = "kitti360-small"
 # Reduced schedules: the point is a first result in minutes (docs/training.md, "The demo's
 # schedule"); docs/results.md gives the full city's figures.
 DEMO_PRETRAIN = config.replace(
@@ -79,7 +83,7 @@ def make_data(out: Path, workers: int = 2, timed: StageSeconds | None = None) ->
     """The small city into ``out/city`` and its dataset into ``out/data`` (both idempotent);
     returns the dataset."""
     out, timed = Path(out), StageSeconds() if timed is None else timed
-    city = timed("synth", lambda: generate.main(config.SYNTH_PRESETS["small"], out / "city"))
+    city = timed("synth", lambda: generate.main(config.SYNTH_PRESETS[DEMO_CITY], out / "city"))
     return timed(
         "prepare",
         lambda: prepare.main(config.PrepareConfig(), city, out / "data", workers=workers),
