@@ -14,6 +14,12 @@ add to one table (use one folder per schedule).
     python benchmarks/demo_spread.py --out /tmp/demo_spread
     python benchmarks/demo_spread.py --out /tmp/cosine --set coarse.schedule=cosine \\
         --set coarse.warmup_epochs=1 --name cosine
+    python benchmarks/demo_spread.py --out /tmp/no_crowns --city-set street_tree_crown_m=0 \\
+        --seeds 0 1 --kernels avx2 --threads 2 --name no_street_tree_crown_m
+
+``--city-set`` changes the demo's city (``demo.DEMO_CITY``, a field of ``SynthConfig``):
+the same schedule on a city with one realism option left out is that option's ablation row
+(docs/dataset.md).
 """
 
 from __future__ import annotations
@@ -64,11 +70,12 @@ def sweep(
     threads: list[int],
     overrides: list[str],
     cores: int,
+    city_conf: config.SynthConfig,
 ) -> None:
     """Every (seed, kernel, threads) run not yet done: the runs of one thread count side by
     side, as many as ``cores`` holds, the 2-thread runs first (alone on the machine, their
     seconds are the demo's)."""
-    data = demo.make_data(out)
+    data = demo.make_data(out, city_conf=city_conf)
 
     def run_one(job: tuple[int, str, int]) -> None:
         seed, kernel, n = job
@@ -130,6 +137,9 @@ def main() -> None:
     parser.add_argument("--cores", type=int, default=os.cpu_count(), help="threads at once")
     parser.add_argument("--set", action="append", default=[], help="schedule override")
     parser.add_argument(
+        "--city-set", action="append", default=[], help="override of the city's SynthConfig"
+    )
+    parser.add_argument(
         "--name", help="write OUT/NAME.json instead of benchmarks/results/demo_spread.json"
     )
     parser.add_argument("--one", action="store_true", help=argparse.SUPPRESS)
@@ -140,14 +150,18 @@ def main() -> None:
     if args.one:
         one_run(Path(args.data), Path(args.run), args.seed, args.threads[0], args.set)
         return
-    if args.set and not args.name:
-        parser.error("--set changes the schedule: give --name, so the demo's results stay")
+    if (args.set or args.city_set) and not args.name:
+        parser.error("--set and --city-set change the demo: give --name, so its results stay")
     out = Path(args.out)
-    sweep(out, args.seeds, args.kernels, args.threads, args.set, args.cores)
+    city_conf = config.replace(
+        config.SYNTH_PRESETS[demo.DEMO_CITY], **config.parse_overrides(args.city_set)
+    )
+    sweep(out, args.seeds, args.kernels, args.threads, args.set, args.cores, city_conf)
     runs = collected(out)
     schedule = config.replace(demo.DemoSchedule(), **config.parse_overrides(args.set))
     results = {
         **machine(),
+        "city": config.to_dict(city_conf),
         "schedule": config.to_dict(schedule),
         "runs": runs,
         "recall_within_5m": summarize(runs),

@@ -253,3 +253,57 @@ def test_low_warmup_holds_the_warmup_rate_then_the_rate():
     assert rates[:6] == pytest.approx([1e-5] * 6) and rates[6:] == pytest.approx([3e-4] * 4)
     with pytest.raises(ConfigError, match="low_warmup"):
         config.replace(config.COARSE_PRESETS["paper"], schedule="low_warmup")
+
+
+def test_a_crowded_cell_is_cut_by_the_keep_rule(tiny_data, tiny_pointnet):
+    import numpy as np
+
+    from text2pos.inputs.database import (
+        description_hints,
+        hint_positions,
+        inference_rows,
+        load_split,
+    )
+    from text2pos.labels import CLASS_NAMES, PUBLISHED_CLASS_ORDER, named_class
+    from text2pos.training.fine import fine_samples
+
+    split = load_split(tiny_data, "train", tiny_pointnet)
+    d = np.arange(split.num_descriptions)
+    hints, cells, n = description_hints(split, d), split.desc_cell[d], 4
+    stored = inference_rows(split, cells, hints, n, "stored_order")
+    hinted = inference_rows(split, cells, hints, n)
+    for c, sentences, kept_stored, kept_hinted in zip(cells, hints, stored, hinted):
+        start, stop = split.cell_offsets[c], split.cell_offsets[c + 1]
+        classes = [CLASS_NAMES[k] for k in split.class_index[start:stop]]
+        # naive reference: the published code's class order, then as stored
+        order = sorted(
+            range(stop - start), key=lambda j: (PUBLISHED_CLASS_ORDER.index(classes[j]), j)
+        )
+        assert (kept_stored - start).tolist() == order[:n]
+        named = {CLASS_NAMES[named_class(s)] for s in sentences}
+        wanted = min(n, sum(k in named for k in classes))
+        assert all(classes[j - start] in named for j in kept_hinted[:wanted])
+    # the published cut loses hinted objects that the hinted classes' cut keeps
+    cut = (hint_positions(split, d, stored) >= 0).sum()
+    assert cut < (hint_positions(split, d, hinted) >= 0).sum()
+    # training keeps every hinted object first, then the others in the stored order, so
+    # the rows do not depend on the random stream
+    few = d[:30]
+    a, matches, _ = fine_samples(split, few, 8, np.random.default_rng(0), keep="stored_order")
+    b, _, _ = fine_samples(split, few, 8, np.random.default_rng(1), keep="stored_order")
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    truth = split.desc_hint_cell_object[few]
+    for rows, objects, c, m in zip(a, truth, split.desc_cell[few], matches):
+        start = split.cell_offsets[c]
+        first = list(dict.fromkeys(int(j) for j in objects if j >= 0))
+        assert (rows[: len(first)] - start).tolist() == first[:8]
+        assert ((m >= 0) == torch.from_numpy(objects >= 0)).all()
+
+
+def test_keep_rule_is_checked():
+    from text2pos import config
+
+    with pytest.raises(config.ConfigError, match="keep"):
+        config.FineModelConfig(keep="nearest")
+    assert config.FINE_PRESETS["paper"].model.keep == "stored_order"
+    assert config.FINE_PRESETS["best"].model.keep == "hinted_classes"

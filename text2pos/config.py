@@ -446,6 +446,12 @@ class FineModelConfig:
     sinkhorn_iterations: int = 50
     threshold: float = 0.2
     max_instances: int = 16  # the cell's instances are cut or padded to this many
+    # Which instances a cell with more than max_instances keeps (inputs.database.cell_order):
+    # "hinted_classes", those of a class a hint names first, each class largest first; or
+    # "stored_order", as the published code cuts: the first in its cells' stored order
+    # (instances first, vegetation and terrain last), where a hinted object may be cut off;
+    # in training the hinted instances first, then the others in that order.
+    keep: str = "hinted_classes"
     size_embedding: bool = False
     sentence_dim: int = 384
     offset_weight: float = 1.0  # matcher: weight of the translation MSE next to matching
@@ -460,6 +466,8 @@ class FineModelConfig:
             raise ConfigError(f"kind: {self.kind!r} is not matcher or regressor")
         if self.text_encoder not in ("lstm", "sentence"):
             raise ConfigError(f"text_encoder: {self.text_encoder!r} is not lstm or sentence")
+        if self.keep not in ("hinted_classes", "stored_order"):
+            raise ConfigError(f"keep: {self.keep!r} is not hinted_classes or stored_order")
         if self.published_layers and (
             self.kind != "matcher" or self.text_encoder != "lstm" or self.size_embedding
         ):
@@ -495,9 +503,12 @@ class FineConfig:
 
 FINE_PRESETS: dict[str, FineConfig] = {
     # The published code's fine model: 6 pairs of self- and cross-attention layers, the
-    # translation's squared error 5 times over every hint, 3 epochs at 1e-5 first.
+    # translation's squared error 5 times over every hint, 3 epochs at 1e-5 first, and a
+    # crowded cell cut as the published code cuts it.
     "paper": FineConfig(
-        model=FineModelConfig(published_layers=True, blocks=6, offset_weight=5.0),
+        model=FineModelConfig(
+            published_layers=True, blocks=6, offset_weight=5.0, keep="stored_order"
+        ),
         schedule="low_warmup",
         warmup_epochs=3.0,
     ),

@@ -79,11 +79,16 @@ class StageSeconds(dict):
         return result
 
 
-def make_data(out: Path, workers: int = 2, timed: StageSeconds | None = None) -> Path:
-    """The small city into ``out/city`` and its dataset into ``out/data`` (both idempotent);
-    returns the dataset."""
+def make_data(
+    out: Path,
+    workers: int = 2,
+    timed: StageSeconds | None = None,
+    city_conf: config.SynthConfig = config.SYNTH_PRESETS[DEMO_CITY],
+) -> Path:
+    """The small city (``city_conf``) into ``out/city`` and its dataset into ``out/data``
+    (both idempotent); returns the dataset."""
     out, timed = Path(out), StageSeconds() if timed is None else timed
-    city = timed("synth", lambda: generate.main(config.SYNTH_PRESETS[DEMO_CITY], out / "city"))
+    city = timed("synth", lambda: generate.main(city_conf, out / "city"))
     return timed(
         "prepare",
         lambda: prepare.main(config.PrepareConfig(), city, out / "data", workers=workers),

@@ -90,6 +90,16 @@ CLASS_COLORS: dict[str, str] = {
 CLASS_NAMES: tuple[str, ...] = ("pad", *INSTANCE_CLASSES, *STUFF_CLASSES)
 CLASS_INDEX: dict[str, int] = {name: i for i, name in enumerate(CLASS_NAMES)}
 
+# The order in which the published code's cells hold their objects (its class table): the
+# instance classes, then road before sidewalk, vegetation and terrain last; within a class,
+# by instance id.
+PUBLISHED_CLASS_ORDER: tuple[str, ...] = (
+    *INSTANCE_CLASSES,
+    "road",
+    "sidewalk",
+    *(name for name in STUFF_CLASSES if name not in ("road", "sidewalk")),
+)
+
 # Voxel size (m) for downsampling; classes not listed are kept at full resolution.
 VOXEL_SIZE_M: dict[str, float] = {
     **dict.fromkeys(

@@ -355,7 +355,7 @@ class Localizer:
             part = slice(i, i + step)
             c = cells[part].reshape(-1)
             hint_rows = [row for row in hints[part] for _ in range(k)]
-            rows = inference_rows(db, c, hint_rows, n)
+            rows = inference_rows(db, c, hint_rows, n, self.fine.conf.keep)
             objects = object_batch(db, rows)
             out = self.fine(
                 to_device(self.fine_text(hints[part]), self.device),

@@ -23,7 +23,7 @@ from text2pos.dataset.cells import in_box
 from text2pos.dataset.schema import Scene, read_splits
 from text2pos.errors import InputError
 from text2pos.inputs.features import scene_features
-from text2pos.labels import named_class
+from text2pos.labels import CLASS_NAMES, PUBLISHED_CLASS_ORDER, named_class
 from text2pos.models.coarse import CoarseModel
 
 
@@ -191,17 +191,46 @@ def description_hints(database: CellDatabase, descriptions: np.ndarray) -> list[
     return [[str(h) for h in database.desc_hints[d]] for d in descriptions]
 
 
+# each class's rank in the published code's cell order (labels.PUBLISHED_CLASS_ORDER)
+_PUBLISHED_RANK = np.array(
+    [PUBLISHED_CLASS_ORDER.index(c) if c in PUBLISHED_CLASS_ORDER else -1 for c in CLASS_NAMES]
+)
+
+
+def cell_order(database: CellDatabase, c: int, keep: str) -> np.ndarray:
+    """The objects of cell ``c`` (positions in it) in the order in which a cut keeps them
+    with the ``keep`` rule (before the hinted classes are put first, for
+    ``hinted_classes``): ``hinted_classes`` largest (most points) first, ``stored_order``
+    as the published code's cells hold them (``labels.PUBLISHED_CLASS_ORDER``, then as
+    stored)."""
+    start, stop = database.cell_offsets[c], database.cell_offsets[c + 1]
+    if keep == "stored_order":
+        return np.argsort(_PUBLISHED_RANK[database.class_index[start:stop]], kind="stable")
+    return np.argsort(-database.log_count[start:stop], kind="stable")
+
+
 def inference_rows(
-    database: CellDatabase, cells: np.ndarray, hints: list[list[str]], max_instances: int
+    database: CellDatabase,
+    cells: np.ndarray,
+    hints: list[list[str]],
+    max_instances: int,
+    keep: str = "hinted_classes",
 ) -> list[np.ndarray]:
     """The object rows the fine model sees in each cell at inference, where the hinted
-    objects are unknown: objects of a class that one of the hints names first, then the
-    others, each group largest (most points) first; at most ``max_instances``."""
+    objects are unknown, at most ``max_instances``. ``keep="hinted_classes"``: objects of a
+    class that one of the hints names first, then the others, each group largest (most
+    points) first. ``keep="stored_order"``: the first objects in the order the published
+    code's cells hold them, as its evaluation cuts a cell (instances first, vegetation and
+    terrain last: in a crowded cell those may be cut though a hint names them)."""
     rows = []
     for c, sentences in zip(cells, hints):
-        start, stop = database.cell_offsets[c], database.cell_offsets[c + 1]
-        named = np.isin(database.class_index[start:stop], [named_class(s) for s in sentences])
-        order = np.lexsort((-database.log_count[start:stop], ~named))
+        start = database.cell_offsets[c]
+        order = cell_order(database, c, keep)
+        if keep == "hinted_classes":
+            named = np.isin(
+                database.class_index[start + order], [named_class(s) for s in sentences]
+            )
+            order = order[np.argsort(~named, kind="stable")]
         rows.append(start + order[:max_instances])
     return rows
 

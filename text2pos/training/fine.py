@@ -18,6 +18,7 @@ import torch
 from text2pos.config import FineConfig
 from text2pos.inputs.database import (
     CellDatabase,
+    cell_order,
     description_hints,
     hint_positions,
     inference_rows,
@@ -44,25 +45,33 @@ def fine_samples(
     max_instances: int,
     rng: np.random.Generator | None,
     truth: np.ndarray | None = None,
+    keep: str = "hinted_classes",
 ) -> tuple[list[np.ndarray], torch.Tensor, torch.Tensor]:
     """Object rows per description in its ground-truth cell, ground-truth matches (B, H) as
     positions in those rows (-1: unmatched), poses in the cell frame (B, 2). ``truth``
     (B, H): the hints' objects in the cell, if not the descriptions' own hints'.
 
-    Training (``rng`` given): the hinted instances first, then random others. Validation
-    (``rng`` None): the rows of ``inference_rows``, as the pipeline will see them."""
+    Training (``rng`` given): the hinted instances first, then the others, in random order
+    (``keep="hinted_classes"``) or in the cell's stored order (``"stored_order"``, as the
+    published code trains). Validation (``rng`` None): the rows of ``inference_rows`` with
+    ``keep``, as the pipeline will see them."""
     cells = split.desc_cell[descriptions]
     if truth is None:
         truth = split.desc_hint_cell_object[descriptions]
     if rng is None:
-        rows = inference_rows(split, cells, description_hints(split, descriptions), max_instances)
+        hints = description_hints(split, descriptions)
+        rows = inference_rows(split, cells, hints, max_instances, keep)
     else:
         rows = []
         for objects, c in zip(truth, cells):
             start, stop = split.cell_offsets[c], split.cell_offsets[c + 1]
             hinted = [int(j) for j in dict.fromkeys(objects) if j >= 0]
-            others = rng.permutation([j for j in range(stop - start) if j not in hinted])
-            rows.append(start + np.asarray(hinted + others.tolist(), np.int64)[:max_instances])
+            if keep == "stored_order":
+                others = [int(j) for j in cell_order(split, c, keep) if j not in hinted]
+            else:
+                others = rng.permutation([j for j in range(stop - start) if j not in hinted])
+                others = others.tolist()
+            rows.append(start + np.asarray(hinted + others, np.int64)[:max_instances])
     matches = torch.from_numpy(hint_positions(split, descriptions, rows, truth))
     pose = split.to_cell_frame(cells, split.desc_pose_w[descriptions]).astype(np.float32)
     return rows, matches, torch.from_numpy(pose)
@@ -94,7 +103,9 @@ def evaluate(
     errors, predicted, truth = [], [], []
     for i in range(0, split.num_descriptions, batch):
         d = np.arange(i, min(i + batch, split.num_descriptions))
-        rows, matches, pose = fine_samples(split, d, conf.model.max_instances, None)
+        rows, matches, pose = fine_samples(
+            split, d, conf.model.max_instances, None, keep=conf.model.keep
+        )
         hints = description_hints(split, d)
         out = model(
             to_device(text(hints), conf.device), to_device(object_batch(split, rows), conf.device)
@@ -144,7 +155,9 @@ def main(conf: FineConfig, data: Path, pointnet: Path, out: Path) -> Path:
             else np.stack(np.broadcast_arrays(d[:, None], np.arange(train.desc_hints.shape[1])), -1)
         )
         truth = train.desc_hint_cell_object[slots[..., 0], slots[..., 1]]
-        rows, matches, pose = fine_samples(train, d, conf.model.max_instances, rng, truth)
+        rows, matches, pose = fine_samples(
+            train, d, conf.model.max_instances, rng, truth, conf.model.keep
+        )
         rotation = rng.integers(rotations, size=len(d)) if conf.augment else None
         hints = people.sentences(slots, rng) if by_people else description_hints(train, d)
         offsets = train.desc_best_offset_center[slots[..., 0], slots[..., 1]]
