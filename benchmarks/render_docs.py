@@ -630,6 +630,55 @@ def writers_models() -> list[str]:
     ]
 
 
+MATCHER_ERRORS = (
+    "matcher_errors_kitti360_paper_seed0.json",
+    "matcher_errors_kitti360_paper_seed1.json",
+)
+MISTAKES = {
+    "same_class_and_colour": "to another of its class and colour name",
+    "same_class_other_colour": "to another of its class",
+    "other_class": "to another class",
+    "left_unmatched": "to none",
+    "matched_without_true_match": "a hint without a true match matched",
+}
+
+
+def matcher_errors() -> list[str]:
+    """docs/dataset.md: the matcher's mistakes in the ground-truth cell, by cut rule."""
+    runs = [load(name) for name in MATCHER_ERRORS]
+    rows = []
+    for keep in ("hinted_classes", "stored_order"):
+        for run in runs:
+            r = run["rules"][keep]
+            seed = Path(run["fine"]).parent.name.split("seed")[-1]
+            within = "/".join(f"{r['within_m'][e]:.2f}" for e in ("2", "5", "10"))
+            rows.append(
+                [
+                    f"`{keep}`",
+                    seed,
+                    f"{r['precision']:.2f}/{r['recall']:.2f}",
+                    f"{r['true_matches_shown']:.3f}",
+                    within,
+                    *(f"{r['mistakes'][kind]:.3f}" for kind in MISTAKES),
+                ]
+            )
+    header = [
+        "cut (`model.keep`)",
+        "seed",
+        "matching P/R",
+        "true matches shown",
+        "within 2/5/10 m",
+        *MISTAKES.values(),
+    ]
+    note = (
+        "The last five columns are shares of the true matches the model was shown: a true "
+        "match given to another object of its class and colour name, to another of its "
+        "class, to another class, to none; and the hints without a true match that were "
+        "given an object."
+    )
+    return [*table(header, rows), "", note, "", *(source(run) for run in runs)]
+
+
 TABLES: dict[str, Callable[[], list[str]]] = {
     "realism-stats": realism_stats,
     "realism-paper": realism_paper,
@@ -645,6 +694,7 @@ TABLES: dict[str, Callable[[], list[str]]] = {
     "demo-spread": demo_spread,
     "demo-range": demo_range,
     "demo-time": demo_time,
+    "matcher-errors": matcher_errors,
 }
 
 

@@ -331,9 +331,15 @@ class Localizer:
 
     @torch.no_grad()
     def fine_outputs(
-        self, hints: list[list[str]], cells: np.ndarray, batch: int = 512
+        self,
+        hints: list[list[str]],
+        cells: np.ndarray,
+        batch: int = 512,
+        keep: str | None = None,
     ) -> dict[str, np.ndarray]:
-        """The fine model in each of the k cells (Q, k) of Q descriptions of H hints.
+        """The fine model in each of the k cells (Q, k) of Q descriptions of H hints; a cell
+        with more instances than the model takes is cut by ``keep`` (``FineModelConfig.keep``;
+        None: the model's own rule).
 
         Returns ``xy`` (Q, k, 2) world positions, ``rows`` (Q, k, N) the object rows it saw
         (-1: padding), and for the matcher ``matches`` (Q, k, H) (positions in ``rows``,
@@ -355,7 +361,7 @@ class Localizer:
             part = slice(i, i + step)
             c = cells[part].reshape(-1)
             hint_rows = [row for row in hints[part] for _ in range(k)]
-            rows = inference_rows(db, c, hint_rows, n, self.fine.conf.keep)
+            rows = inference_rows(db, c, hint_rows, n, keep or self.fine.conf.keep)
             objects = object_batch(db, rows)
             out = self.fine(
                 to_device(self.fine_text(hints[part]), self.device),
