@@ -679,6 +679,46 @@ def matcher_errors() -> list[str]:
     return [*table(header, rows), "", note, "", *(source(run) for run in runs)]
 
 
+# The demo's schedule on its city with one realism option changed (benchmarks/demo_spread.py
+# --city-set): file, label; the first row is the demo's own city.
+DEMO_ABLATIONS = (
+    ("demo_spread.json", "`kitti360-small` (the demo's city: the seven options)"),
+    ("demo_ablation_street_tree_crown_m.json", "without `street_tree_crown_m`"),
+    ("demo_ablation_shared_materials.json", "without `shared_materials`"),
+    ("demo_ablation_line_of_sight.json", "without `line_of_sight`"),
+    ("demo_ablation_house_width_m.json", "without `house_width_m`"),
+    ("demo_ablation_bushes_per_lot.json", "without `bushes_per_lot`"),
+    ("demo_ablation_lighting_sigma.json", "without `lighting_sigma`"),
+    ("demo_ablation_parked_car_share.json", "without `parked_car_share`"),
+    ("demo_ablation_label_box_margin_m.json", "with `label_box_margin_m=0.3` too"),
+    ("demo_ablation_none.json", "none of them (the `small` city)"),
+)
+ABLATION_RUNS = {(0, "avx2", 2), (1, "avx2", 2)}
+
+
+def demo_ablation() -> list[str]:
+    """docs/dataset.md: the demo's test recall with each realism option left out."""
+    rows, sources, base = [], [], None
+    for name, label in DEMO_ABLATIONS:
+        results = load(name)
+        runs = [
+            r for r in results["runs"] if (r["seed"], r["kernel"], r["threads"]) in ABLATION_RUNS
+        ]
+        mean = {k: float(np.mean([r["recall_within_5m"][k] for r in runs])) for k in KS}
+        base = mean if base is None else base
+        each = "; ".join("/".join(f"{r['recall_within_5m'][k]:.2f}" for k in KS) for r in runs)
+        change = "/".join(f"{mean[k] - base[k]:+.2f}" for k in KS) if mean is not base else "-"
+        rows.append([label, "/".join(f"{mean[k]:.2f}" for k in KS), change, each])
+        sources.append(f"- {label}: {source(results)}")
+    header = [
+        "city",
+        "test recall within 5 m, k=1/5/10 (mean of seeds 0 and 1)",
+        "change",
+        "seed 0; seed 1",
+    ]
+    return [*table(header, rows), "", *sources]
+
+
 TABLES: dict[str, Callable[[], list[str]]] = {
     "realism-stats": realism_stats,
     "realism-paper": realism_paper,
@@ -695,6 +735,7 @@ TABLES: dict[str, Callable[[], list[str]]] = {
     "demo-range": demo_range,
     "demo-time": demo_time,
     "matcher-errors": matcher_errors,
+    "demo-ablation": demo_ablation,
 }
 
 
