@@ -52,6 +52,11 @@ def test_demo_prints_the_measured_range():
     # the runs are of the schedule the demo trains with (fields added since take their
     # defaults, which leave the training as it was)
     assert config.from_dict(demo.DemoSchedule, spread["schedule"]) == demo.DemoSchedule()
+    # and of the demo's city
+    assert (
+        config.from_dict(config.SynthConfig, spread["city"])
+        == (config.SYNTH_PRESETS[demo.DEMO_CITY])
+    )
     for k, s in spread["recall_within_5m"].items():
         low, high = demo.EXPECTED_RECALL[k]
         assert low == math.floor(s["min"] * 100) / 100, k

@@ -63,9 +63,9 @@ class DemoSchedule:
 # seeds, CPU kernels and thread counts of benchmarks/results/demo_spread.json
 # (benchmarks/demo_spread.py; tests/test_docs.py checks the two agree).
 EXPECTED_RECALL: dict[str, tuple[float, float]] = {
-    "1": (0.12, 0.19),
-    "5": (0.29, 0.41),
-    "10": (0.36, 0.50),
+    "1": (0.14, 0.22),
+    "5": (0.37, 0.50),
+    "10": (0.44, 0.58),
 }
 
 
