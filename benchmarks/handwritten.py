@@ -15,11 +15,11 @@ direction; a diagonal ("north-east of me") is its first compass point.
 once, then joined to this development set, which the reader's rules were tuned on). The
 test set is the fourth round of 60, written after the last change of rules.
 
-Printed and written to JSON: the reader's per-hint accuracy (a hint is matched to the
-read hint whose span overlaps its own; none: wrong), refusals, and fine-stage localization
-recall at k=1/5/10 within 5/10/15 m for three texts at the same positions: the hand-written
-descriptions through the reader, the same hints as annotated (a perfect reader), and the
-dataset's template description of the position.
+Printed and written to JSON: the reader's per-hint accuracy (a hint is paired, one to one,
+with a read hint whose span overlaps its own; none: wrong), refusals, and fine-stage
+localization recall at k=1/5/10 within 5/10/15 m for three texts at the same positions:
+the hand-written descriptions through the reader, the same hints as annotated (a perfect
+reader), and the dataset's template description of the position.
 
 Batches by independent writers (``benchmarks/writers.py``; ``--files`` several) are reported
 each alone, per writing style and all together.
@@ -53,18 +53,31 @@ def load(path: Path) -> list[dict]:
 
 
 def score_reading(item: dict, hints: list[Hint]) -> dict[str, int]:
-    """Class, colour, relation and all-three hits of a reading against the annotation."""
+    """Class, colour, relation and all-three hits of a reading against the annotation.
+
+    Annotated and read hints whose spans overlap are paired one to one: a mention of
+    several objects ("trees to the north-west and south-west", "two lamps") is annotated
+    once per object on the same span and is right only as far as the reader gives a hint
+    for each. Pairs are taken best first (all three right, then the most parts right, then
+    in reading order), so the order in which the reader lists them does not matter."""
     right = {"class": 0, "color": 0, "relation": 0, "all": 0, "hints": len(item["hints"])}
-    for truth in item["hints"]:
+    pairs = []
+    for i, truth in enumerate(item["hints"]):
         a, b = truth["span"]
-        read = next((h for h in hints if h.start < b and a < h.end), None)
-        if read is None:
+        for j, read in enumerate(hints):
+            if read.start < b and a < read.end:
+                hits = (
+                    read.class_name == truth["class"],
+                    read.color == truth["color"],
+                    read.relation == truth["relation"],
+                )
+                pairs.append((-all(hits), -sum(hits), i, j, hits))
+    taken_truth, taken_read = set(), set()
+    for *_, i, j, hits in sorted(pairs):
+        if i in taken_truth or j in taken_read:
             continue
-        hits = (
-            read.class_name == truth["class"],
-            read.color == truth["color"],
-            read.relation == truth["relation"],
-        )
+        taken_truth.add(i)
+        taken_read.add(j)
         for key, hit in zip(("class", "color", "relation"), hits):
             right[key] += hit
         right["all"] += all(hits)

@@ -65,6 +65,30 @@ def test_hand_written_sets_are_well_formed(name, size, monkeypatch):
         assert score_reading(item, [])["all"] == 0
 
 
+def test_a_read_hint_is_scored_against_one_annotated_hint(monkeypatch):
+    """A mention of two objects, annotated twice on one span, counts twice only when the
+    reader gives two hints for it, in either order."""
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    from handwritten import score_reading
+
+    from text2pos.language.reader import Hint
+
+    text = "Trees to the north and south."
+    truth = [
+        {"span": [0, 5], "class": "vegetation", "color": None, "relation": relation}
+        for relation in ("south", "north")
+    ]
+    item = {"description": text, "hints": truth}
+
+    def hint(relation: str) -> Hint:
+        return Hint(0, 5, "Trees", "vegetation", None, relation)
+
+    assert score_reading(item, [hint("south")])["all"] == 1
+    assert score_reading(item, [hint("north")])["all"] == 1
+    assert score_reading(item, [hint("north"), hint("south")])["all"] == 2
+    assert score_reading(item, [hint("south"), hint("south")])["all"] == 1
+
+
 def test_hand_written_test_positions_are_not_in_dev(monkeypatch):
     monkeypatch.syspath_prepend(str(BENCHMARKS))
     from handwritten import load

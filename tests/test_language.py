@@ -40,8 +40,40 @@ def read(text, heading=None):
         ("I'm between a lamp and a bin.", [("lamp", None, None), ("trash bin", None, None)]),
         (
             "A bin and two poles to my north.",
-            [("trash bin", None, "south"), ("pole", None, "south")],
+            [("trash bin", None, "south"), ("pole", None, "south"), ("pole", None, "south")],
         ),
+        # one hint per object a mention names: a count, a list of directions, "one ... and
+        # one ..." (the "one"s give the directions and name nothing more)
+        ("Both bins are to the east.", [("trash bin", None, "west")] * 2),
+        ("I'm between two traffic lights.", [("traffic light", None, None)] * 2),
+        ("a couple of grey boxes to the south", [("box", "gray", "north")] * 2),
+        (
+            "Street lamps stand approximately 4 m south-east and 5 m south-west.",
+            [("lamp", None, "north"), ("lamp", None, "north")],
+        ),
+        (
+            "Grey buildings on either side, east and west.",
+            [("building", "gray", "west"), ("building", "gray", "east")],
+        ),
+        ("trees sw n nw", [("vegetation", None, "north"), ("vegetation", None, "south")]),
+        (
+            "There are two lamps, one to the north and one to the south.",
+            [("lamp", None, "south"), ("lamp", None, "north")],
+        ),
+        # a direction that leads the next mention is that mention's
+        (
+            "Trees to the north, and further south there's a bin.",
+            [("vegetation", None, "south"), ("trash bin", None, "north")],
+        ),
+        # a count of metres is no count of objects
+        ("It is two metres north of the trees.", [("vegetation", None, "north")]),
+        # "on the X side of me": the object lies there; "on its X side": I am
+        ("A tall building, it's on the south side of me.", [("building", None, "north")]),
+        (
+            "I'm on the grass beside the building, on its west side.",
+            [("terrain", None, "on-top"), ("building", None, "west")],
+        ),
+        ("I'm set back from the road on its east side.", [("road", None, "east")]),
         (
             "There's a bin to my north and a tree to my east.",
             [("trash bin", None, "south"), ("vegetation", None, "west")],
@@ -243,7 +275,7 @@ def read(text, heading=None):
         # "one ..." after a plural is one of them, with its own direction
         (
             "I'm between two lamps, one to the north and one to the south.",
-            [("lamp", None, None), ("lamp", None, "south"), ("lamp", None, "north")],
+            [("lamp", None, "south"), ("lamp", None, "north")],
         ),
         # "another one", "a grey one" after a sentence naming the class; "another" alone
         (
@@ -282,7 +314,7 @@ def read(text, heading=None):
         ("The sidewalk on the south side is dark grey.", [("sidewalk", "dark-gray", "north")]),
         (
             "Two bins, a grey one and a black one, to my north.",
-            [("trash bin", None, "south")],
+            [("trash bin", None, "south")] * 2,
         ),
         # a mention starts at a word: "another bin" is a bin
         ("Another bin is to my south.", [("trash bin", None, "north")]),
@@ -525,7 +557,7 @@ def test_held_out_colours_left_out_follow_the_share():
         ("road rite N of me", [("road", None, "south")]),
         ("road is just n of me", [("road", None, "south")]),
         ("tall apt blocks to the s", [("building", None, "north")]),
-        ("2 poles like 4m e", [("pole", None, "west")]),
+        ("2 poles like 4m e", [("pole", None, "west")] * 2),
         ("a bin nw", [("trash bin", None, "south")]),
         # ...but "n" for "and" is no direction
         ("a sign n a bin", [("traffic sign", None, None), ("trash bin", None, None)]),

@@ -127,7 +127,12 @@ _UNIT_WORD = r"(?:m|meters?|metres?|yards?|yd|ft|feet|foot|steps?)"
 _CUES: list[tuple[str, re.Pattern]] = [
     (kind, re.compile(pattern, re.IGNORECASE))
     for kind, pattern in [
-        ("ego", rf"\b(?:to\s+|on\s+|at\s+)?(?:the\s+)?{_DIR}\s+(?:of|from)\s+{_SELF}\b"),
+        (
+            "ego",
+            rf"\b(?:to\s+|on\s+|at\s+)?(?:the\s+)?{_DIR}(?:\s+side)?\s+(?:of|from)\s+{_SELF}\b",
+        ),
+        # "I'm on the grass beside the building, on its west side": west of it
+        ("compass", rf"\bon\s+(?:its|their)\s+{_DIR}(?:\s+side)?\b(?!\s+of\b)"),
         ("ego", rf"\b(?:to|on|at|towards?|along)\s+(?:my|our)\s+{_DIR}(?:\s+side)?\b"),
         ("ego", rf"\b(?:my|our)\s+{_DIR}\b"),
         ("body", r"\b(?:to|on|at)\s+(?:my|our)\s+(left|right)(?:[\s-]+hand)?(?:\s+side)?\b"),
@@ -670,6 +675,7 @@ def _read_sentence(
     ):
         # A sentence that only names a thing ("Dark green road.") says where one is.
         hints[0] = replace(hints[0], relation="on-top", warning=None)
+    hints = _one_per_object(p, hints, heading)
     consumed = [(m.start, m.end) for m in p.mentions] + colors + p.heading_spans
     consumed += [(c.start, c.end) for c in p.cues] + [(a, b) for a, b, _ in p.distances]
     skipped = [
@@ -681,6 +687,111 @@ def _read_sentence(
     return tuple(hints), tuple(skipped)
 
 
+_COUNT_BEFORE = re.compile(
+    r"(?:^|\b)(two|three|four|five|six|[2-6]|(?:a\s+)?couple(?:\s+of)?|(?:a\s+)?pair\s+of"
+    r"|both(?:\s+of)?(?:\s+the)?)\s+"
+    r"(?:(?!(?:of|from|to|the|and|or|m|metres?|meters?|steps?|feet|yards?)\b)[\w'-]+\s+){0,2}$",
+    re.IGNORECASE,
+)
+_COUNTS = {"two": 2, "three": 3, "four": 4, "five": 5, "six": 6, "couple": 2, "pair": 2, "both": 2}
+# "pavement both sides", "buildings on either side", "two trees, one each side": two
+_BOTH_SIDES = re.compile(r"^[\s,]*(?:one\s+)?(?:on\s+)?(?:both|either|each)\s+sides?\b", re.I)
+# What may stand between the directions of one list: "4 m south-east and 5 m south-west",
+# "east and west", "sw n nw", "ne, nw, se n sw"
+_LIST_GAP = re.compile(
+    r"(?:[\s,:&/+-]|\band\b|\bn\b|\bor\b|\bapprox\.?|\babout\b|\baround\b|\broughly\b"
+    r"|\bmaybe\b|\bat\b|\bsome\b|\bjust\b|\d+(?:\.\d+)?|\bm\b|\bmetres?\b|\bmeters?\b)*",
+    re.IGNORECASE,
+)
+# A direction right before a mention leads it ("..., and further south there's a bin")
+_LEADS = re.compile(
+    r"\s*(?:(?:there|there's|there\s+is|there\s+are|is|are|you've\s+got|i\s+see|"
+    r"you\s+see|stands?|lies?)\s+)*(?:a|an|the|some)?\s*",
+    re.IGNORECASE,
+)
+_ONE = re.compile(r"(?:(?:the|a)\s+)?(?:[a-z-]+\s+)?one(?:'s)?", re.IGNORECASE)
+
+
+def _count(p: _Parse, m: _Mention) -> int | None:
+    """How many objects a mention names when it says: "two lamps", "a couple of trees",
+    "both bins", "the pavement on both sides"; None when it does not say."""
+    found = _COUNT_BEFORE.search(p.sentence[: m.start])
+    if found:
+        word = found.group(1).lower().split()
+        word = next(w for w in word if w not in ("a", "of", "the"))
+        return int(word) if word.isdigit() else _COUNTS[word]
+    if _BOTH_SIDES.match(p.sentence[m.end :]):
+        return 2
+    return None
+
+
+def _one_per_object(p: _Parse, hints: list[Hint], heading: str | None) -> list[Hint]:
+    """One hint per object of a mention that names several: "two lamps to my north" (two
+    hints), "street lamps 4 m south-east and 5 m south-west" or "trees sw n nw" (one per
+    direction listed), "two trees, one north and one south" (the "one"s give the
+    directions and name nothing more). A plural that says neither stays one hint."""
+    sentence, mentions = p.sentence, p.mentions
+    out: list[Hint] = []
+    absorbed: set[int] = set()
+    for i, (m, h) in enumerate(zip(mentions, hints)):
+        if i in absorbed:
+            continue
+        count = _count(p, m)
+        plural = m.name.lower() not in _SINGULAR
+        if not plural and count is None:
+            out.append(h)
+            continue
+        ones = []
+        for j in range(i + 1, len(mentions)):
+            if mentions[j].name != m.name or not _ONE.fullmatch(
+                sentence[mentions[j].start : mentions[j].end]
+            ):
+                break
+            ones.append(j)
+        if ones and (count is None or len(ones) <= count):
+            absorbed.update(ones)
+            each = [
+                replace(
+                    hints[j],
+                    start=h.start,
+                    end=h.end,
+                    text=h.text,
+                    class_name=h.class_name,
+                    color=h.color,
+                )
+                for j in ones
+            ]
+            out += each + [h] * ((count or 0) - len(each))
+            continue
+        next_start = mentions[i + 1].start if i + 1 < len(mentions) else len(sentence)
+        after = [
+            q for q in p.cues if q.kind in ("ego", "compass") and m.end <= q.start < next_start
+        ]
+        chain = after[:1]
+        for q in after[1:]:
+            if not _LIST_GAP.fullmatch(sentence[chain[-1].end : q.start]):
+                break
+            chain.append(q)
+        if (
+            len(chain) > 1
+            and i + 1 < len(mentions)
+            and _LEADS.fullmatch(sentence[chain[-1].end : next_start])
+        ):
+            chain.pop()  # "trees to the north, and further south a bin": the bin's
+        if len(chain) > 1:
+            each, start = [], m.end
+            for q in chain:
+                relation, warning = _relation(q, heading)
+                said = [d for d in p.distances if start <= d[0] and d[1] <= q.end]
+                distance = said[-1][2] if said else None
+                each.append(replace(h, relation=relation, warning=warning, distance_m=distance))
+                start = q.end
+            out += each + [h] * ((count or 0) - len(each))
+            continue
+        out += [h] * max(count or 1, 1)
+    return out
+
+
 def _cue_of(
     p: _Parse, i: int, hints: list[Hint], kinds: list[str | None], heading: str | None
 ) -> _Cue | None:
@@ -688,6 +799,16 @@ def _cue_of(
     sentence, m = p.sentence, p.mentions[i]
     c = p.clause_of(m.start)
     here = p.cue_in.get(c, [])
+    next_start = p.mentions[i + 1].start if i + 1 < len(p.mentions) else len(sentence)
+    its_side = [
+        q
+        for q in here
+        if q.kind == "compass"
+        and m.end <= q.start < next_start
+        and re.match(r"on\s+(?:its|their)\b", sentence[q.start : q.end], re.IGNORECASE)
+    ]
+    if its_side:  # "set back from the road on its east side": east of the road
+        return its_side[0]
     # A cue about an object ("west of", "next to", "on") governs the mention it stands
     # right before; one about the speaker ("to my east") its whole clause.
     previous_end = p.mentions[i - 1].end if i else 0
@@ -718,7 +839,6 @@ def _cue_of(
     if any(q.kind == "ego" for q in speaker):
         speaker = [q for q in speaker if q.kind == "ego"]  # "behind me to the south"
     directional = [q for q in speaker if q.kind == "ego" or heading is not None]
-    next_start = p.mentions[i + 1].start if i + 1 < len(p.mentions) else len(sentence)
     if (
         last_own
         and _is_place_word(sentence, last_own)
