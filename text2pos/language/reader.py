@@ -140,7 +140,8 @@ _CUES: list[tuple[str, re.Pattern]] = [
         (
             "under-me",
             r"\b(?:under|beneath|below)\s+(?:my|our)\s+feet\b|\bunderfoot\b"
-            r"|\b(?:under|beneath|below)\s+(?:me|us)\b",
+            r"|\b(?:under|beneath|below)\s+(?:me|us)\b"
+            r"|\b(?:over|above)\s+(?:me|us|my\s+head|our\s+heads)\b|\boverhead\b",
         ),
         ("body", rf"\b(?:in\s+)?(front)\s+of\s+{_SELF}\b"),
         ("body", r"\b(?:on|to)\s+the\s+(left|right)(?:[\s-]+hand)?(?:\s+side)?\b(?!\s+of\b)"),
@@ -174,7 +175,9 @@ _CUES: list[tuple[str, re.Pattern]] = [
         (
             "inherit",
             r"\b(?:behind|beyond|past|after|before|across|in\s+front\s+of|next\s+to|beside|near|by)"
-            r"\s+(?:it|them|that|those|this)\b|\b(?:on|along|at|in)\s+(?:it|them)\b"
+            # "this", "that", "those" as pronouns, not as in "beside this building"
+            r"\s+(?:it|them|(?:that|those|this)(?=\s*(?:[,.;:!?)]|$|and\b|there\b|is\b|are\b)))\b"
+            r"|\b(?:on|along|at|in)\s+(?:it|them)\b"
             r"|\b(?:behind|beyond|past)(?=\s*(?:[,;:]|\band\b|$))"
             r"|\bon\s+(?:its|their|the)\s+(?:far|other)\s+side\b(?!\s+of\b)"
             r"|\bfurther\s+(?:on|off|down|away|along|out)\b|\bthen\b",
@@ -187,7 +190,7 @@ _CUES: list[tuple[str, re.Pattern]] = [
             r"|(?:to\s+the\s+)?(?:left|right)\s+of|facing|past|beyond|under|beneath|underneath|below"
             r"|above)\b",
         ),
-        ("on-top", r"\b(?:on|at|in|inside|onto|upon)\b"),
+        ("on-top", r"\b(?:on|at|in|inside|onto|upon|within)\b"),
     ]
 ]
 _HEADING = re.compile(
@@ -265,9 +268,9 @@ _FUNCTION_WORDS = frozenset(
 )
 _WORD = re.compile(r"[A-Za-z][A-Za-z'-]*")
 _UNDER = frozenset(("under", "beneath", "underneath"))
-_OVERHEAD = frozenset(("vegetation", "bridge", "tunnel"))  # what one stands under
 _LOCATIVE_START = re.compile(r"\s*(?:just|right|directly|immediately|over)?\s*", re.I)
 _NAMING_ONLY = re.compile(r"[\s,.!]*(?:(?:a|an|the|some|just)\s+)?[\s,.!]*", re.IGNORECASE)
+_NOTE_AFTER = re.compile(r"\s*(?:,|by\b|next\s+to\b|under\b|beneath\b|beside\b)", re.IGNORECASE)
 _SUBJECT = re.compile(r"\b(?:i|i'm|im|we|we're|my\s+feet)\b", re.IGNORECASE)
 _SPEAKER = re.compile(r"\b(?:i|i'm|im|me|my|we|we're|us|our)\b", re.IGNORECASE)
 
@@ -626,7 +629,7 @@ def _parse(sentence: str, antecedent: str | None = None) -> _Parse:
 @lru_cache(maxsize=4096)
 def _read_sentence(
     sentence: str, heading: str | None, before: tuple[str | None] | None
-) -> tuple[tuple[Hint, ...], tuple[tuple[int, int], ...]]:
+) -> tuple[tuple[Hint, ...], tuple[tuple[int, int], ...], tuple[str, str | None] | None]:
     """The hints and skipped words of one sentence (spans within it); ``before``: the
     relation of the last hint of the sentences before it, if any (what "behind it" refers
     to at a sentence's start). Cached: descriptions repeat sentences ("I'm on the
@@ -675,6 +678,17 @@ def _read_sentence(
     ):
         # A sentence that only names a thing ("Dark green road.") says where one is.
         hints[0] = replace(hints[0], relation="on-top", warning=None)
+    if (
+        hints
+        and hints[0].relation is None
+        and kinds[0] in (None, "none")
+        and _NAMING_ONLY.fullmatch(sentence[: p.mentions[0].start])
+        and _NOTE_AFTER.match(sentence[p.mentions[0].end :])
+    ):
+        # A note that starts with a bare place ("Car park, under a tree.", "Pavement by the
+        # hedge.") says where one is.
+        hints[0] = replace(hints[0], relation="on-top", warning=None)
+    of_before = _said_of_before(p, hints, heading)
     hints = _one_per_object(p, hints, heading)
     consumed = [(m.start, m.end) for m in p.mentions] + colors + p.heading_spans
     consumed += [(c.start, c.end) for c in p.cues] + [(a, b) for a, b, _ in p.distances]
@@ -684,7 +698,7 @@ def _read_sentence(
         if w.group(0).lower() not in _FUNCTION_WORDS
         and not any(a <= w.start() < b for a, b in consumed)
     ]
-    return tuple(hints), tuple(skipped)
+    return tuple(hints), tuple(skipped), of_before
 
 
 _COUNT_BEFORE = re.compile(
@@ -792,6 +806,37 @@ def _one_per_object(p: _Parse, hints: list[Hint], heading: str | None) -> list[H
     return out
 
 
+_PRONOUN_START = re.compile(r"\s*(?:and\s+|so\s+)?(?:it|that|this|they)\b", re.IGNORECASE)
+_OF_IT = re.compile(r"\s*(?:it|them)\b", re.IGNORECASE)
+
+
+def _said_of_before(
+    p: _Parse, hints: list[Hint], heading: str | None
+) -> tuple[str, str | None] | None:
+    """The relation (and its warning) a sentence gives the object named before it: a
+    sentence that names nothing and says where "it" is ("It's on the east of me."), or
+    where the speaker is from "it" when no object before it in the sentence can be "it"
+    ("I'm on the grass just south-east of it": not of the grass, where I stand). When one
+    can ("near the bus stop; I'm 8 m west of it"), the last such object without a
+    direction takes it (``hints``, one per mention, changed in place)."""
+    directional = [q for q in p.cues if q.kind in ("ego", "compass")]
+    if not p.mentions:
+        if directional and _PRONOUN_START.match(p.sentence):
+            return _relation(directional[0], heading)
+        return None
+    for q in directional:
+        if q.kind != "compass" or not _OF_IT.match(p.sentence[q.end :]):
+            continue
+        earlier = [j for j, m in enumerate(p.mentions) if m.end <= q.start]
+        referents = [j for j in earlier if hints[j].relation != "on-top"]
+        if not referents:
+            return _relation(q, heading)
+        if hints[referents[-1]].relation is None:
+            relation, warning = _relation(q, heading)
+            hints[referents[-1]] = replace(hints[referents[-1]], relation=relation, warning=warning)
+    return None
+
+
 def _cue_of(
     p: _Parse, i: int, hints: list[Hint], kinds: list[str | None], heading: str | None
 ) -> _Cue | None:
@@ -881,8 +926,9 @@ def _cue_of(
         # "a bus stop to my east, next to the road": next to the bus stop, so east too
         return replace(cue, kind="inherit")
     if cue is last_own and sentence[cue.start : cue.end].lower() in _UNDER:
-        if _PHRASES[m.name.lower()] in _OVERHEAD:
-            return replace(cue, kind="on-top")  # "under a tree": in its footprint
+        # "under a tree", "beneath the overhang of a building", "under the road sign": in
+        # its footprint (so the development writers meant it, every time)
+        return replace(cue, kind="on-top")
     if cue.kind == "compass" and cue is not last_own:
         if _LOCATIVE_START.fullmatch(sentence[: cue.start]):
             # "On the west side of the road there is a lamp": west of the road, where I am,
@@ -1020,7 +1066,7 @@ def _carried(p: _Parse, c: int, mention: _Mention) -> _Cue | None:
     return None
 
 
-_PLACE_WORDS = frozenset(("on", "at", "in", "inside", "onto", "upon"))
+_PLACE_WORDS = frozenset(("on", "at", "in", "inside", "onto", "upon", "within"))
 
 
 def _is_place_word(sentence: str, cue: _Cue) -> bool:
@@ -1106,7 +1152,10 @@ def read_description(text: str, heading: str | None = None) -> Reading:
         # the last hint before the sentence: where it is ("behind it") and what it is
         # ("another one"), by its class name
         before = (hints[-1].relation, hints[-1].class_name) if hints else None
-        found, missed = _read_sentence(m.group(0), heading, before)
+        found, missed, of_before = _read_sentence(m.group(0), heading, before)
+        if of_before and hints and hints[-1].relation is None:
+            # "I'm near a tall building. It's on the east of me."
+            hints[-1] = replace(hints[-1], relation=of_before[0], warning=of_before[1])
         o = m.start()
         kept = []
         for h in found:
