@@ -74,6 +74,31 @@ def read(text, heading=None):
             [("terrain", None, "on-top"), ("building", None, "west")],
         ),
         ("I'm set back from the road on its east side.", [("road", None, "east")]),
+        # under any object, within, overhead: where one is
+        ("I'm under the road sign.", [("traffic sign", None, "on-top")]),
+        ("Position within a parking area.", [("parking", None, "on-top")]),
+        ("There's a big tree over my head.", [("vegetation", None, "on-top")]),
+        ("I'm at the southern edge of a car park.", [("parking", None, "on-top")]),
+        # a note that starts with a bare place is on it, and a later clause's direction is
+        # that clause's
+        (
+            "Pavement under trees, car park north.",
+            [
+                ("sidewalk", None, "on-top"),
+                ("vegetation", None, "on-top"),
+                ("parking", None, "south"),
+            ],
+        ),
+        # "it" in the next sentence, or "of it" where the speaker stands on the other
+        (
+            "I'm near a tall brown building. It's on the east of me.",
+            [("building", "dark-gray", "west")],
+        ),
+        (
+            "Leave it by the vending machine. I'm on the grass just south of it.",
+            [("vending machine", None, "south"), ("terrain", None, "on-top")],
+        ),
+        ("I'm right beside this building, it's on my east side.", [("building", None, "west")]),
         (
             "There's a bin to my north and a tree to my east.",
             [("trash bin", None, "south"), ("vegetation", None, "west")],

@@ -156,7 +156,10 @@ _CUES: list[tuple[str, re.Pattern]] = [
         ("on-top", r"\b(?:(?:in|at)\s+the\s+)?(?:middle|centre|center)\s+of\b"),
         (
             "on-top",
-            r"\b(?:at|on|in)\s+the\s+(?:edge|entrance|end|corner)\s+(?:of|to)\b|\bcrossing\b",
+            r"\b(?:at|on|in)\s+(?:the\s+|its\s+)?(?:very\s+)?(?:(?:north|south|east|west)(?:ern)?"
+            r"(?:[\s-]?(?:north|south|east|west)(?:ern)?)?\s+)?"
+            r"(?:edge|entrance|end|corner|kerb|curb|foot|door)\s+(?:of|to)\b"
+            r"|\b(?:at|on)\s+the\s+(?:side|front)\s+of\b|^\s*(?:edge|corner)\s+of\b|\bcrossing\b",
         ),
         ("on-top", r"\b(?:walking|driving|cycling|going|running)\s+(?:along|down|up)\b"),
         ("compass", rf"\b(?:on\s+the\s+)?{_DIR}(?:\s+side)?\s+(?:of|from)\b"),
@@ -270,7 +273,10 @@ _WORD = re.compile(r"[A-Za-z][A-Za-z'-]*")
 _UNDER = frozenset(("under", "beneath", "underneath"))
 _LOCATIVE_START = re.compile(r"\s*(?:just|right|directly|immediately|over)?\s*", re.I)
 _NAMING_ONLY = re.compile(r"[\s,.!]*(?:(?:a|an|the|some|just)\s+)?[\s,.!]*", re.IGNORECASE)
-_NOTE_AFTER = re.compile(r"\s*(?:,|by\b|next\s+to\b|under\b|beneath\b|beside\b)", re.IGNORECASE)
+_NOTE_AFTER = re.compile(
+    r"\s*(?:(?:edge|side|corner|end|kerb|curb)\s+)?(?:,|by\b|next\s+to\b|under\b|beneath\b|beside\b)",
+    re.IGNORECASE,
+)
 _SUBJECT = re.compile(r"\b(?:i|i'm|im|we|we're|my\s+feet)\b", re.IGNORECASE)
 _SPEAKER = re.compile(r"\b(?:i|i'm|im|me|my|we|we're|us|our)\b", re.IGNORECASE)
 
@@ -915,6 +921,10 @@ def _cue_of(
         cue = _carried(p, c, m)
     if cue is None:
         return None
+    if cue is last_own and sentence[cue.start : cue.end].lower() in _UNDER:
+        # "under a tree", "beneath the overhang of a building", "under the road sign": in
+        # its footprint (so the development writers meant it, every time)
+        return replace(cue, kind="on-top")
     if (
         cue is last_own
         and cue.kind == "none"
@@ -925,10 +935,6 @@ def _cue_of(
     ):
         # "a bus stop to my east, next to the road": next to the bus stop, so east too
         return replace(cue, kind="inherit")
-    if cue is last_own and sentence[cue.start : cue.end].lower() in _UNDER:
-        # "under a tree", "beneath the overhang of a building", "under the road sign": in
-        # its footprint (so the development writers meant it, every time)
-        return replace(cue, kind="on-top")
     if cue.kind == "compass" and cue is not last_own:
         if _LOCATIVE_START.fullmatch(sentence[: cue.start]):
             # "On the west side of the road there is a lamp": west of the road, where I am,
@@ -1053,7 +1059,9 @@ def _carried(p: _Parse, c: int, mention: _Mention) -> _Cue | None:
     if led:
         return [q for q in leading(led[-1]) if q.kind != "none"][-1]
     later = [j for j in sorted(cue_in) if j > c and (carried(j) or trailing(j))]
-    if later and trailing(later[0]):
+    # only a clause without cues of its own is an item of a list that a later cue trails:
+    # "a bin, a pole and a tree to my north", not "Pavement under trees, car park north"
+    if later and trailing(later[0]) and not cue_in.get(c):
         return min(trailing(later[0]), key=lambda q: _gap(q, mention))
     directional = [j for j in earlier if any(q.kind != "none" for q in carried(j))]
     if directional:  # "to the east, near the pavement, there's a bin": east
