@@ -361,15 +361,29 @@ def _is_english(word: str) -> bool:
 @lru_cache(maxsize=4096)
 def _misspelt(word: str) -> str | None:
     """The word the reader knows that an unknown word misspells ("pavemnt", "trafic",
-    "pvmnt"), or None: one slip (``_one_edit``), or the known word without its vowels. A
-    word of English is never a misspelling."""
+    "pvmnt", "pavmnt"), or None: one slip (``_one_edit``), or the known word without some
+    of its vowels. A word of English is never a misspelling."""
     lower = word.lower()
     if len(lower) < 4 or lower in _KNOWN or lower in _PHRASES or _is_english(lower):
         return None
     near = {k for k in _KNOWN if len(lower) >= 5 and _one_edit(lower, k)}
-    if not near and not re.search(r"[aeiou]", lower[1:]):
-        near = {k for k in _KNOWN if k[0] + re.sub(r"[aeiou]", "", k[1:]) == lower}
+    if not near:
+        near = {k for k in _KNOWN if len(k) > len(lower) and _vowels_left_out(lower, k)}
     return next(iter(near)) if len(near) == 1 else None
+
+
+def _vowels_left_out(short: str, word: str) -> bool:
+    """Whether ``short`` is ``word`` with some of its vowels after the first letter left
+    out ("pvmnt", "pavmnt", "undr")."""
+    if not short or short[0] != word[0]:
+        return False
+    i = 1
+    for letter in word[1:]:
+        if i < len(short) and short[i] == letter:
+            i += 1
+        elif letter not in "aeiou":
+            return False
+    return i == len(short)
 
 
 def _normalize(text: str) -> tuple[str, list[int]]:
