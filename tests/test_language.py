@@ -99,6 +99,13 @@ def read(text, heading=None):
             [("vending machine", None, "south"), ("terrain", None, "on-top")],
         ),
         ("I'm right beside this building, it's on my east side.", [("building", None, "west")]),
+        # a colour said right after its object
+        ("There's a garage, light grey, to my north.", [("garage", "bright-gray", "south")]),
+        (
+            "There's a house that's kind of pale green to the east.",
+            [("building", "gray-green", "west")],
+        ),
+        ("There's a garage, small, to the east.", [("garage", None, "west")]),
         (
             "There's a bin to my north and a tree to my east.",
             [("trash bin", None, "south"), ("vegetation", None, "west")],

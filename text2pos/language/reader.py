@@ -114,6 +114,15 @@ _COLOR_APART = [
         ("predicate", rf"\b(?:is|are)\s+(?:all\s+|both\s+)?{_COLOR_PHRASE}\s*[.!]?\s*$"),
     ]
 ]
+# A colour said right after its object: "a garage, light grey,", "a building that's kind
+# of pale green", "the building with peach colour", "a wall of light colour".
+_COLOR_AFTER = re.compile(
+    r"\s*(?:,\s*|(?:that\s*'?\s*s|that\s+is|which\s+is|with|of|in)\s+(?:a\s+|an\s+)?)"
+    r"(?:(?:sort|kind)\s+of\s+|a\s+bit\s+|quite\s+|very\s+|more\s+)?"
+    rf"(?:{_COLOR_PHRASE}|(?P<shade>{_MODIFIER}))(?:[\s-]+(?:colou?r(?:ed)?|facade|one))?"
+    r"(?=\s*(?:[,.;:!?)]|$|(?:and|is|maybe|about|just|to|on|in|at|off|right|only|with)\b))",
+    re.IGNORECASE,
+)
 _DIR = r"((?:north|south|east|west)(?:ern)?(?:[\s-]?(?:north|south|east|west)(?:ern)?)?)"
 _SELF = (
     r"(?:me|us|the\s+pose|(?:my|our|the)\s+(?:position|location|spot|place)|here"
@@ -158,7 +167,7 @@ _CUES: list[tuple[str, re.Pattern]] = [
             "on-top",
             r"\b(?:at|on|in)\s+(?:the\s+|its\s+)?(?:very\s+)?(?:(?:north|south|east|west)(?:ern)?"
             r"(?:[\s-]?(?:north|south|east|west)(?:ern)?)?\s+)?"
-            r"(?:edge|entrance|end|corner|kerb|curb|foot|door)\s+(?:of|to)\b"
+            r"(?:edge|entrance|end|corner|kerb|curb|door)\s+(?:of|to)\b"
             r"|\b(?:at|on)\s+the\s+(?:side|front)\s+of\b|^\s*(?:edge|corner)\s+of\b|\bcrossing\b",
         ),
         ("on-top", r"\b(?:walking|driving|cycling|going|running)\s+(?:along|down|up)\b"),
@@ -1015,6 +1024,14 @@ def _colors_said_apart(p: _Parse, hints: list[Hint]) -> list[tuple[int, int]]:
             hints[j] = replace(hints[j], color=_color(modifier, colors))
             spans.append((a + found.start(), a + found.end()))
             break
+    for j, m in enumerate(p.mentions):
+        found = _COLOR_AFTER.match(p.sentence, m.end)
+        if hints[j].color is not None or found is None:
+            continue
+        colors = [g for g in (found.group("color1"), found.group("color2")) if g]
+        modifier = found.group("modifier") or found.group("shade")
+        hints[j] = replace(hints[j], color=_color(modifier.lower() if modifier else None, colors))
+        spans.append((found.start(), found.end()))
     return spans
 
 
