@@ -25,12 +25,15 @@ writer named that is not in the map.
     python benchmarks/writers.py stats --files benchmarks/data/writers/kitti360_dev_b*.jsonl \\
         --out benchmarks/results/writers_dev.json
     python benchmarks/writers.py model --files benchmarks/data/writers/kitti360_dev_b*.jsonl
+    python benchmarks/writers.py recolour --files benchmarks/data/writers/kitti360_*_b?.jsonl
 
 ``stats``: how the writers describe (objects named per description, how often a colour is
 said and for which classes, directions, distances, things not in the map, words) and the
 reader's per-hint accuracy at reading them, overall and per style. ``model``: the
 description model that training draws hints from (``text2pos.language.people``), fitted on
 development batches only and written into the package (``text2pos/language/people.json``).
+``recolour``: after ``model``, the perfect reader's colour names of every collected batch
+again, as the refitted model names their colour words.
 """
 
 from __future__ import annotations
@@ -251,13 +254,9 @@ def collect(sheet_dir: Path, answers: Path, out: Path) -> Path:
                 continue
             if mention["object"] not in objects:
                 raise InputError(f"{where}: object {mention['object']!r} is not on the sheet")
-            colour = None
-            if mention.get("colour_words"):
-                phrase = split_color_phrase(mention["colour_words"])
-                if phrase is None:
-                    unknown_colours.append(mention["colour_words"])
-                else:
-                    colour = people.color_name(*phrase)
+            colour = perfect_colour(mention.get("colour_words"))
+            if mention.get("colour_words") and colour is None:
+                unknown_colours.append(mention["colour_words"])
             relation = RELATION_OF_SAID.get(said.split("-")[0]) if said else None
             hints.append(
                 {
@@ -413,6 +412,32 @@ def stats(files: list[Path], out: Path) -> dict:
     return results
 
 
+def perfect_colour(colour_words: str | None) -> str | None:
+    """The colour name a perfect reader takes from a mention's colour words: the words
+    named as the reader names them (``people.color_name``), None for none or for words
+    it cannot name."""
+    phrase = split_color_phrase(colour_words) if colour_words else None
+    return people.color_name(*phrase) if phrase else None
+
+
+def recolour(files: list[Path]) -> list[Path]:
+    """Name the colour words of collected batches again with the shipped description model
+    (after ``model`` refits it, the names a perfect reader takes change with the reader's);
+    each file is rewritten whole, and only where a name changed."""
+    for f in files:
+        items = load(Path(f))
+        changed = 0
+        for item in items:
+            for h in item["hints"]:
+                colour = perfect_colour(h.get("colour_words"))
+                changed += colour != h["color"]
+                h["color"] = colour
+        if changed:
+            write_text(Path(f), "".join(json.dumps(item) + "\n" for item in items))
+        print(f"{f}: {changed} colour names changed")
+    return files
+
+
 def model(files: list[Path], out: Path) -> Path:
     """The description model of the development batches ``files``, written to ``out``."""
     fitted = people.fit([item for f in files for item in load(Path(f))], [str(f) for f in files])
@@ -450,6 +475,8 @@ def main() -> None:
     fit = commands.add_parser("model", help="the description model training draws from")
     fit.add_argument("--files", nargs="+", required=True, help="development batches only")
     fit.add_argument("--out", default=str(people.MODEL_PATH))
+    again = commands.add_parser("recolour", help="colour names again, after model")
+    again.add_argument("--files", nargs="+", required=True)
     args = parser.parse_args()
     try:
         if args.command == "sheet":
@@ -458,6 +485,8 @@ def main() -> None:
             collect(Path(args.sheet), Path(args.answers), Path(args.out))
         elif args.command == "model":
             model([Path(f) for f in args.files], Path(args.out))
+        elif args.command == "recolour":
+            recolour([Path(f) for f in args.files])
         else:
             stats([Path(f) for f in args.files], Path(args.out))
     except InputError as error:

@@ -753,6 +753,23 @@ def test_shipped_description_model_is_the_development_batches():
     assert max(shipped.colour_share(c) for c in ("vegetation", "road", "lamp")) < 0.05
 
 
+def test_collected_batches_name_colours_as_the_shipped_model(monkeypatch):
+    """A perfect reader's colour of every collected hint is the shipped model's name for its
+    colour words (``benchmarks/writers.py recolour`` was run after ``model``), so that the
+    reader is scored against the names it would give."""
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).parents[1]
+    monkeypatch.syspath_prepend(str(root / "benchmarks"))
+    from writers import perfect_colour
+
+    for f in sorted((root / "benchmarks/data/writers").glob("kitti360_*_b?.jsonl")):
+        for line in f.read_text().splitlines():
+            for h in json.loads(line)["hints"]:
+                assert h["color"] == perfect_colour(h["colour_words"]), (f.name, h["text"])
+
+
 @pytest.mark.parametrize(
     "text, kept, left_out",
     [
