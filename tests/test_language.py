@@ -106,6 +106,9 @@ def read(text, heading=None):
             [("building", "gray-green", "west")],
         ),
         ("There's a garage, small, to the east.", [("garage", None, "west")]),
+        # a plural of buildings with a direction names two, of trees one object
+        ("Tall buildings across to the east.", [("building", None, "west")] * 2),
+        ("There are trees to the east.", [("vegetation", None, "west")]),
         (
             "There's a bin to my north and a tree to my east.",
             [("trash bin", None, "south"), ("vegetation", None, "west")],
@@ -450,7 +453,7 @@ def test_every_class_and_colour_name_reads():
         for word in words:
             for form in (word, plural(word)):
                 hints = read_description(f"I am west of the {form}.").hints
-                assert [h.class_name for h in hints] == [name], form
+                assert {h.class_name for h in hints} == {name}, form
     for color in COLOR_NAMES:
         assert read(f"The pose is east of a {color} pole.") == [("pole", color, "east")]
         assert color_of(None, [color]) == color
@@ -588,7 +591,7 @@ def test_held_out_colours_left_out_follow_the_share():
         ("Sign NE, bus shelter N.", [("traffic sign", None, "south"), ("stop", None, "south")]),
         ("road rite N of me", [("road", None, "south")]),
         ("road is just n of me", [("road", None, "south")]),
-        ("tall apt blocks to the s", [("building", None, "north")]),
+        ("tall apt blocks to the s", [("building", None, "north")] * 2),
         ("2 poles like 4m e", [("pole", None, "west")] * 2),
         ("a bin nw", [("trash bin", None, "south")]),
         # ...but "n" for "and" is no direction

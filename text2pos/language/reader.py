@@ -752,6 +752,10 @@ _LEADS = re.compile(
     r"you\s+see|stands?|lies?)\s+)*(?:a|an|the|some)?\s*",
     re.IGNORECASE,
 )
+# A plural that says no count: in the development batches "buildings" named two objects 29
+# times in 30, "trees" one vegetation object 242 times in 262 (touching crowns are one
+# object of the map) and "traffic lights" one 20 times in 31.
+_PLURAL_IS_TWO = frozenset(("building",))
 _ONE = re.compile(r"(?:(?:the|a)\s+)?(?:[a-z-]+\s+)?one(?:'s)?", re.IGNORECASE)
 
 
@@ -772,7 +776,8 @@ def _one_per_object(p: _Parse, hints: list[Hint], heading: str | None) -> list[H
     """One hint per object of a mention that names several: "two lamps to my north" (two
     hints), "street lamps 4 m south-east and 5 m south-west" or "trees sw n nw" (one per
     direction listed), "two trees, one north and one south" (the "one"s give the
-    directions and name nothing more). A plural that says neither stays one hint."""
+    directions and name nothing more). A plural that says neither is one hint, two for
+    buildings somewhere (``_PLURAL_IS_TWO``)."""
     sentence, mentions = p.sentence, p.mentions
     out: list[Hint] = []
     absorbed: set[int] = set()
@@ -831,7 +836,9 @@ def _one_per_object(p: _Parse, hints: list[Hint], heading: str | None) -> list[H
                 start = q.end
             out += each + [h] * ((count or 0) - len(each))
             continue
-        out += [h] * max(count or 1, 1)
+        # ("There are tall buildings. A grey one is ...": the ones that follow name them)
+        two = plural and h.class_name in _PLURAL_IS_TWO and h.relation is not None
+        out += [h] * (count or (2 if two else 1))
     return out
 
 
