@@ -109,6 +109,12 @@ def read(text, heading=None):
         # a plural of buildings with a direction names two, of trees one object
         ("Tall buildings across to the east.", [("building", None, "west")] * 2),
         ("There are trees to the east.", [("vegetation", None, "west")]),
+        # "the facade of a building" is one object; a direction said after "past that" wins
+        ("I'm just west of the facade of a tall building.", [("building", None, "west")]),
+        (
+            "There's a bin to the east, and the road's past that, about 9 m north.",
+            [("trash bin", None, "west"), ("road", None, "south")],
+        ),
         (
             "There's a bin to my north and a tree to my east.",
             [("trash bin", None, "south"), ("vegetation", None, "west")],

@@ -528,6 +528,16 @@ def _mentions(sentence: str, antecedent: str | None = None) -> list[_Mention]:
             head = out.pop()
             mention = _Mention(head.start, m.end(), m.group("name"), head.colors, head.modifier)
         out.append(mention)
+    # "the facade of a brown building", "the front of the house": one object, named last
+    out = [
+        o
+        for k, o in enumerate(out)
+        if not (
+            k + 1 < len(out)
+            and _PHRASES[o.name.lower()] == _PHRASES[out[k + 1].name.lower()]
+            and _PART_OF.fullmatch(sentence[o.end : out[k + 1].start])
+        )
+    ]
     anaphors = []
     for m in _ANAPHOR.finditer(sentence):
         if any(m.start() < o.end and o.start < m.end() for o in out):
@@ -756,6 +766,9 @@ _LEADS = re.compile(
 # times in 30, "trees" one vegetation object 242 times in 262 (touching crowns are one
 # object of the map) and "traffic lights" one 20 times in 31.
 _PLURAL_IS_TWO = frozenset(("building",))
+_PART_OF = re.compile(
+    r"\s+of\s+(?:the\s+|a\s+|an\s+|this\s+|that\s+)?(?:[\w.-]+\s+){0,3}", re.IGNORECASE
+)
 _ONE = re.compile(r"(?:(?:the|a)\s+)?(?:[a-z-]+\s+)?one(?:'s)?", re.IGNORECASE)
 
 
@@ -991,7 +1004,9 @@ def _directions_said_after(
         if cue is None or not before or re.search(r"\bone\b", p.clause_text(c), re.I):
             continue  # "two lamps, one to the north and one to the south": about neither
         j = before[-1]
+        # a direction said after "behind it" wins ("and the road's past that, 9 m east")
         said = hints[j].relation is not None or kinds[j] not in (None, "none", "body")
+        said = said and kinds[j] != "inherit"
         if said and not elsewhere[j]:  # body: no heading to turn it
             continue
         relation, warning = _relation(cue, heading)
