@@ -52,16 +52,16 @@ def load(path: Path) -> list[dict]:
     return [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
 
 
-def score_reading(item: dict, hints: list[Hint]) -> dict[str, int]:
-    """Class, colour, relation and all-three hits of a reading against the annotation.
+def pair_reading(item: dict, hints: list[Hint]) -> list[tuple[dict, Hint, tuple[bool, ...]]]:
+    """The annotated hints of ``item`` paired with read hints: (annotated, read, hits of
+    class, colour and relation); an annotated hint without a pair is left out.
 
     Annotated and read hints whose spans overlap are paired one to one: a mention of
     several objects ("trees to the north-west and south-west", "two lamps") is annotated
     once per object on the same span and is right only as far as the reader gives a hint
     for each. Pairs are taken best first (all three right, then the most parts right, then
     in reading order), so the order in which the reader lists them does not matter."""
-    right = {"class": 0, "color": 0, "relation": 0, "all": 0, "hints": len(item["hints"])}
-    pairs = []
+    candidates = []
     for i, truth in enumerate(item["hints"]):
         a, b = truth["span"]
         for j, read in enumerate(hints):
@@ -71,13 +71,22 @@ def score_reading(item: dict, hints: list[Hint]) -> dict[str, int]:
                     read.color == truth["color"],
                     read.relation == truth["relation"],
                 )
-                pairs.append((-all(hits), -sum(hits), i, j, hits))
-    taken_truth, taken_read = set(), set()
-    for *_, i, j, hits in sorted(pairs):
+                candidates.append((-all(hits), -sum(hits), i, j, hits))
+    pairs, taken_truth, taken_read = [], set(), set()
+    for *_, i, j, hits in sorted(candidates):
         if i in taken_truth or j in taken_read:
             continue
         taken_truth.add(i)
         taken_read.add(j)
+        pairs.append((item["hints"][i], hints[j], hits))
+    return pairs
+
+
+def score_reading(item: dict, hints: list[Hint]) -> dict[str, int]:
+    """Class, colour, relation and all-three hits of a reading against the annotation
+    (``pair_reading``); ``hints``: the number of annotated hints."""
+    right = {"class": 0, "color": 0, "relation": 0, "all": 0, "hints": len(item["hints"])}
+    for _, _, hits in pair_reading(item, hints):
         for key, hit in zip(("class", "color", "relation"), hits):
             right[key] += hit
         right["all"] += all(hits)

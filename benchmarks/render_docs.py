@@ -216,20 +216,9 @@ def writers_test() -> list[str]:
     ]
 
 
-def writers() -> list[str]:
-    """docs/language.md: how the independent writers describe, and the reader on them."""
-    w = load("writers_dev.json")
-    d, r = w["descriptions"], w["reader"]
-    summary = (
-        f"{d['descriptions']} descriptions; per description {d['objects_named']:.2f} objects "
-        f"named, {d['not_in_map']:.2f} things not in the map, {d['words_median']:.0f} words "
-        f"(median). Per named object: a colour said {d['colour_said']:.2f}, a direction "
-        f"{d['direction_said']:.2f}, a distance {d['distance_said']:.2f}."
-    )
-    per_class = [
-        [name, str(c["named"]), f"{c['colour_said']:.2f}"]
-        for name, c in d["colour_said_per_class"].items()
-    ]
+def reader_table(w: dict) -> list[str]:
+    """The reader's per-hint accuracy per style and over all, from ``writers.py stats``."""
+    r = w["reader"]
     styles = [
         [style, f"{x['all']:.2f}", f"{x['class']:.2f}", f"{x['color']:.2f}", f"{x['relation']:.2f}"]
         for style, x in sorted(w["reader_per_style"].items(), key=lambda kv: -kv[1]["all"])
@@ -243,17 +232,52 @@ def writers() -> list[str]:
             f"{r['relation']:.3f}",
         ]
     )
+    lines = [
+        "The reader's per-hint accuracy (class, colour and relation all right; each alone; "
+        "annotated and read hints paired one to one):",
+        "",
+        *table(["style", "all three", "class", "colour", "relation"], styles),
+    ]
+    if r.get("of_those_where_it_lies") is not None:
+        lines += [
+            "",
+            f"{r['no_direction_read_as_one']:.3f} of the hints are ones the writer gave no "
+            'direction and the reader gave one (counted wrong above), from "behind it", a '
+            "list or the clause around them; the object lies that way for "
+            f"{r['of_those_where_it_lies']:.2f} of them. {r['refused']} descriptions refused.",
+        ]
+    return lines
+
+
+def writers() -> list[str]:
+    """docs/language.md: how the independent writers describe, and the reader on them."""
+    w = load("writers_dev.json")
+    d = w["descriptions"]
+    summary = (
+        f"{d['descriptions']} descriptions; per description {d['objects_named']:.2f} objects "
+        f"named, {d['not_in_map']:.2f} things not in the map, {d['words_median']:.0f} words "
+        f"(median). Per named object: a colour said {d['colour_said']:.2f}, a direction "
+        f"{d['direction_said']:.2f}, a distance {d['distance_said']:.2f}."
+    )
+    per_class = [
+        [name, str(c["named"]), f"{c['colour_said']:.2f}"]
+        for name, c in d["colour_said_per_class"].items()
+    ]
     return [
         summary,
         "",
         *table(["class named", "times", "colour said"], per_class),
         "",
-        "The reader's per-hint accuracy (class, colour and relation all right; each alone):",
-        "",
-        *table(["style", "all three", "class", "colour", "relation"], styles),
+        *reader_table(w),
         "",
         source(w),
     ]
+
+
+def writers_first_reading() -> list[str]:
+    """docs/language.md: the reader on the test batches b7 and b8 at their first reading."""
+    w = load("writers_test_b78_reading.json")
+    return [*reader_table(w), "", source(w)]
 
 
 def latency() -> list[str]:
@@ -728,6 +752,7 @@ TABLES: dict[str, Callable[[], list[str]]] = {
     "free-text": free_text,
     "handwritten": handwritten,
     "writers": writers,
+    "writers-first-reading": writers_first_reading,
     "writers-test": writers_test,
     "writers-models": writers_models,
     "latency": latency,

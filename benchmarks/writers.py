@@ -45,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 from common import machine, write_results
-from handwritten import load, score_reading
+from handwritten import load, pair_reading, score_reading
 from matplotlib import colors as mcolors
 
 from text2pos.dataset.schema import Scene, read_splits
@@ -54,7 +54,7 @@ from text2pos.io import read_json, write_json, write_text
 from text2pos.labels import color_name
 from text2pos.language import people
 from text2pos.language.lexicon import color_of, split_color_phrase
-from text2pos.language.reader import read_description
+from text2pos.language.reader import OPPOSITE, read_description
 
 HERE = Path(__file__).parent
 REACH_M = 15.0  # KITTI360Pose describes objects whose closest point is this near
@@ -349,9 +349,13 @@ def describe(items: list[dict]) -> dict:
 
 
 def reading(items: list[dict]) -> dict:
-    """The reader's per-hint accuracy (class, colour, relation, all three) and refusals."""
+    """The reader's per-hint accuracy (class, colour, relation, all three) and refusals;
+    and of the hints the writer gave no direction, the share the reader gave one
+    (``no_direction_read_as_one``, of all hints) and how often that is where the object
+    lies, its nearest part or middle within a neighbouring compass point
+    (``of_those_where_it_lies``)."""
     right = {"class": 0, "color": 0, "relation": 0, "all": 0, "hints": 0}
-    refused = 0
+    refused, inferred, inferred_true = 0, 0, 0
     for item in items:
         try:
             hints = read_description(item["description"], item.get("heading")).hints
@@ -361,8 +365,21 @@ def reading(items: list[dict]) -> dict:
             continue
         for key, value in score_reading(item, hints).items():
             right[key] += value
+        seen = {o["object"]: o for o in item.get("perceived", [])}
+        for truth, read, _ in pair_reading(item, hints):
+            if truth["relation"] is None and read.relation in OPPOSITE:
+                inferred += 1
+                lies = OPPOSITE[read.relation]  # where the object is from the speaker
+                o = seen.get(truth["object"], {})
+                ways = (o.get("nearest_direction") or "", o.get("middle_direction") or "")
+                inferred_true += any(lies in way.split("-") for way in ways)
     total = max(right.pop("hints"), 1)
-    return {"refused": refused, **{k: v / total for k, v in right.items()}}
+    return {
+        "refused": refused,
+        **{k: v / total for k, v in right.items()},
+        "no_direction_read_as_one": inferred / total,
+        "of_those_where_it_lies": inferred_true / inferred if inferred else None,
+    }
 
 
 def colour_agreement(batches: dict[str, list[dict]]) -> dict:
