@@ -244,7 +244,7 @@ def reader_table(w: dict) -> list[str]:
             f"{r['no_direction_read_as_one']:.3f} of the hints are ones the writer gave no "
             'direction and the reader gave one (counted wrong above), from "behind it", a '
             "list or the clause around them; the object lies that way for "
-            f"{r['of_those_where_it_lies']:.2f} of them. {r['refused']} descriptions refused.",
+            f"{r['of_those_where_it_lies']:.2f} of them. Descriptions refused: {r['refused']}.",
         ]
     return lines
 
