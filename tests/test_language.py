@@ -106,6 +106,17 @@ def read(text, heading=None):
             [("building", "gray-green", "west")],
         ),
         ("There's a garage, small, to the east.", [("garage", None, "west")]),
+        # after one object "a grey one" describes it unless it says more; after several,
+        # each "one" is one of them
+        ("There's a bus stop, a dark grey one.", [("stop", "dark-gray", None)]),
+        (
+            "I'm next to a white building and a grey one.",
+            [("building", "bright-gray", None), ("building", "gray", None)],
+        ),
+        (
+            "I'm between two buildings, a grey one on my west and a brown one on my east.",
+            [("building", "gray", "east"), ("building", "dark-gray", "west")],
+        ),
         # a plural of buildings with a direction names two, of trees one object
         ("Tall buildings across to the east.", [("building", None, "west")] * 2),
         ("There are trees to the east.", [("vegetation", None, "west")]),
@@ -355,7 +366,7 @@ def read(text, heading=None):
         ("The sidewalk on the south side is dark grey.", [("sidewalk", "dark-gray", "north")]),
         (
             "Two bins, a grey one and a black one, to my north.",
-            [("trash bin", None, "south")] * 2,
+            [("trash bin", "gray", "south"), ("trash bin", "black", "south")],
         ),
         # a mention starts at a word: "another bin" is a bin
         ("Another bin is to my south.", [("trash bin", None, "north")]),

@@ -548,8 +548,14 @@ def _mentions(sentence: str, antecedent: str | None = None) -> list[_Mention]:
             continue
         between = sentence[named[-1].end : m.start()] if named else "x"
         describes = m.group("color1") is not None  # "a grey one"; "one north" counts
+        # After one object, "a bus stop, a dark grey one." describes it; "a white building
+        # and a pink one" or "the grey building, a brown one's just north of me" name one
+        # more. After several, each "one" is one of them ("two buildings, a grey one on my
+        # west and a brown one on my east").
+        several = bool(named) and named[-1].name.lower() not in _SINGULAR
+        ends = re.match(r"\s*(?:[,.;:!?)]|and\b|$)", sentence[m.end() :], re.IGNORECASE)
         if describes and (
-            re.fullmatch(r"[\s,]*(?:and\s*)?", between, re.IGNORECASE)
+            (not several and ends and re.fullmatch(r"[\s,]*", between))
             or (anaphors and named[-1] is anaphors[-1] and anaphors[-1].apposition)
         ):
             # an apposition describes the object before it: not one more
@@ -811,15 +817,12 @@ def _one_per_object(p: _Parse, hints: list[Hint], heading: str | None) -> list[H
             ones.append(j)
         if ones and (count is None or len(ones) <= count):
             absorbed.update(ones)
+            # an uncoloured "one" is one of them, said where the mention is; "a grey one"
+            # names its own colour, where it says it
             each = [
-                replace(
-                    hints[j],
-                    start=h.start,
-                    end=h.end,
-                    text=h.text,
-                    class_name=h.class_name,
-                    color=h.color,
-                )
+                hints[j]
+                if hints[j].color is not None
+                else replace(hints[j], start=h.start, end=h.end, text=h.text, color=h.color)
                 for j in ones
             ]
             out += each + [h] * ((count or 0) - len(each))
