@@ -109,6 +109,9 @@ def read(text, heading=None):
         # after one object "a grey one" describes it unless it says more; after several,
         # each "one" is one of them
         ("There's a bus stop, a dark grey one.", [("stop", "dark-gray", None)]),
+        # "the lights" are traffic lights; "lite" is texting for "light"
+        ("I'm at the lights.", [("traffic light", None, "on-top")]),
+        ("traffic lite just n", [("traffic light", None, "south")]),
         (
             "I'm next to a white building and a grey one.",
             [("building", "bright-gray", None), ("building", "gray", None)],

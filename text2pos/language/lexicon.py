@@ -221,6 +221,10 @@ CLASS_WORDS: dict[str, tuple[str, ...]] = {
     ),
 }
 
+# Names that are only names in the plural: "at the lights" is at a traffic light, while
+# "light" alone is a shade ("light grey").
+PLURAL_ONLY: dict[str, str] = {"lights": "traffic light"}
+
 # Words that never name a colour although they sit where one would ("a tall building").
 ADJECTIVES: frozenset[str] = frozenset(
     "tall big large small little old new high low short long wide narrow huge tiny modern "
@@ -405,4 +409,5 @@ def class_phrases(plurals: bool = True) -> dict[str, str]:
     if plurals:
         for word, name in list(phrases.items()):
             phrases.setdefault(plural(word), name)
+        phrases.update(PLURAL_ONLY)
     return phrases

@@ -302,6 +302,8 @@ _SHORTHAND = {
     "carpark": "car park",
     "carparks": "car parks",
     "sth": "south",
+    "lite": "light",
+    "lites": "lights",
     "nth": "north",
 }
 _COMPASS_SHORT = {
