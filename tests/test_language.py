@@ -111,6 +111,9 @@ def read(text, heading=None):
         ("There's a bus stop, a dark grey one.", [("stop", "dark-gray", None)]),
         # "the lights" are traffic lights; "lite" is texting for "light"
         ("I'm at the lights.", [("traffic light", None, "on-top")]),
+        # a shade with "coloured"; the colour of "the tan facade of a building"
+        ("a light-coloured building to my west", [("building", "bright-gray", "east")]),
+        ("The grey facade of a building is to the south.", [("building", "gray", "north")]),
         ("traffic lite just n", [("traffic light", None, "south")]),
         (
             "I'm next to a white building and a grey one.",

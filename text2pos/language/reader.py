@@ -78,7 +78,7 @@ _NOUN_PHRASE_START = re.compile(
 # apartment building", "green wire fence") or up to two adjectives, then the class name;
 # lazily, so that a name that starts with such a word ("light pole", "small pole") wins.
 _MENTION = re.compile(
-    rf"(?:\b(?P<modifier>{_MODIFIER})[\s-]+)??"
+    rf"(?:\b(?P<modifier>{_MODIFIER})(?:[\s-]+colou?r(?:ed)?)?[\s-]+)??"
     rf"(?:\b{_COLORS}\s+"
     rf"(?:(?:(?!{_NOT_MODIFIER}\b)[a-z][a-z'-]*|{_QUANTITY})\s+){{0,2}}?)??"
     rf"(?:\b(?:{_ADJECTIVE})\s+){{0,2}}?"
@@ -530,16 +530,21 @@ def _mentions(sentence: str, antecedent: str | None = None) -> list[_Mention]:
             head = out.pop()
             mention = _Mention(head.start, m.end(), m.group("name"), head.colors, head.modifier)
         out.append(mention)
-    # "the facade of a brown building", "the front of the house": one object, named last
-    out = [
-        o
-        for k, o in enumerate(out)
-        if not (
-            k + 1 < len(out)
-            and _PHRASES[o.name.lower()] == _PHRASES[out[k + 1].name.lower()]
-            and _PART_OF.fullmatch(sentence[o.end : out[k + 1].start])
-        )
-    ]
+    # "the tan facade of a building", "the front of the house": one object, named last
+    for k in range(len(out) - 2, -1, -1):
+        part, whole = out[k], out[k + 1]
+        if _PHRASES[part.name.lower()] == _PHRASES[whole.name.lower()] and _PART_OF.fullmatch(
+            sentence[part.end : whole.start]
+        ):
+            out[k : k + 2] = [
+                _Mention(
+                    part.start,
+                    whole.end,
+                    whole.name,
+                    whole.colors or part.colors,
+                    whole.modifier if whole.colors or whole.modifier else part.modifier,
+                )
+            ]
     anaphors = []
     for m in _ANAPHOR.finditer(sentence):
         if any(m.start() < o.end and o.start < m.end() for o in out):
