@@ -113,6 +113,17 @@ def read(text, heading=None):
         ("I'm at the lights.", [("traffic light", None, "on-top")]),
         # a shade with "coloured"; the colour of "the tan facade of a building"
         ("a light-coloured building to my west", [("building", "bright-gray", "east")]),
+        # "under the front of it", "right under it", "a tree over it": at the object before
+        (
+            "I'm right up against a pale building, sort of under the front of it.",
+            [("building", "beige", "on-top")],
+        ),
+        (
+            "I'm at the bus shelter, right under it, and there's a tree over it.",
+            [("stop", None, "on-top"), ("vegetation", None, "on-top")],
+        ),
+        ("undr a big tree", [("vegetation", None, "on-top")]),
+        ("Beside a pole, approximately 1 m to its south.", [("pole", None, "south")]),
         ("The grey facade of a building is to the south.", [("building", "gray", "north")]),
         ("traffic lite just n", [("traffic light", None, "south")]),
         (

@@ -141,7 +141,7 @@ _CUES: list[tuple[str, re.Pattern]] = [
             rf"\b(?:to\s+|on\s+|at\s+)?(?:the\s+)?{_DIR}(?:\s+side)?\s+(?:of|from)\s+{_SELF}\b",
         ),
         # "I'm on the grass beside the building, on its west side": west of it
-        ("compass", rf"\bon\s+(?:its|their)\s+{_DIR}(?:\s+side)?\b(?!\s+of\b)"),
+        ("compass", rf"\b(?:on|to)\s+(?:its|their)\s+{_DIR}(?:\s+side)?\b(?!\s+of\b)"),
         ("ego", rf"\b(?:to|on|at|towards?|along)\s+(?:my|our)\s+{_DIR}(?:\s+side)?\b"),
         ("ego", rf"\b(?:my|our)\s+{_DIR}\b"),
         ("body", r"\b(?:to|on|at)\s+(?:my|our)\s+(left|right)(?:[\s-]+hand)?(?:\s+side)?\b"),
@@ -189,7 +189,7 @@ _CUES: list[tuple[str, re.Pattern]] = [
             r"\b(?:behind|beyond|past|after|before|across|in\s+front\s+of|next\s+to|beside|near|by)"
             # "this", "that", "those" as pronouns, not as in "beside this building"
             r"\s+(?:it|them|(?:that|those|this)(?=\s*(?:[,.;:!?)]|$|and\b|there\b|is\b|are\b)))\b"
-            r"|\b(?:on|along|at|in)\s+(?:it|them)\b"
+            r"|\b(?:on|along|at|in|over|above)\s+(?:it|them)\b"
             r"|\b(?:behind|beyond|past)(?=\s*(?:[,;:]|\band\b|$))"
             r"|\bon\s+(?:its|their|the)\s+(?:far|other)\s+side\b(?!\s+of\b)"
             r"|\bfurther\s+(?:on|off|down|away|along|out)\b|\bthen\b",
@@ -328,11 +328,16 @@ _LETTER_AFTER = re.compile(r"^\s*(?:of\b|side\b|[.,;:!?)]|$)", re.IGNORECASE)
 _TOKEN = re.compile(r"[A-Za-z]+")
 
 
-# The single words the reader knows (class, colour and direction words), which misspellings
-# are matched against.
+# The single words the reader knows (class, colour and direction words, and the words of
+# place that matter most), which misspellings are matched against.
 _KNOWN = frozenset(
     w
-    for w in {*(w for phrase in _PHRASES for w in phrase.split()), *BASIC_COLORS, *COMPASS}
+    for w in {
+        *(w for phrase in _PHRASES for w in phrase.split()),
+        *BASIC_COLORS,
+        *COMPASS,
+        *"under beneath behind beside between next across opposite".split(),
+    }
     if w.isalpha() and len(w) >= 4
 )
 _ENGLISH = frozenset(
@@ -779,6 +784,11 @@ _LEADS = re.compile(
 # times in 30, "trees" one vegetation object 242 times in 262 (touching crowns are one
 # object of the map) and "traffic lights" one 20 times in 31.
 _PLURAL_IS_TWO = frozenset(("building",))
+_UNDER_IT = re.compile(
+    r"\b(?:under|beneath|inside|in)\s+(?:it|them|its\s+\w+|the\s+(?:eaves|overhang|edge|front"
+    r"|canopy)(?:\s+of\s+(?:it|them))?)\b",
+    re.IGNORECASE,
+)
 _PART_OF = re.compile(
     r"\s+of\s+(?:the\s+|a\s+|an\s+|this\s+|that\s+)?(?:[\w.-]+\s+){0,3}", re.IGNORECASE
 )
@@ -909,7 +919,7 @@ def _cue_of(
         for q in here
         if q.kind == "compass"
         and m.end <= q.start < next_start
-        and re.match(r"on\s+(?:its|their)\b", sentence[q.start : q.end], re.IGNORECASE)
+        and re.match(r"(?:on|to)\s+(?:its|their)\b", sentence[q.start : q.end], re.IGNORECASE)
     ]
     if its_side:  # "set back from the road on its east side": east of the road
         return its_side[0]
@@ -1009,8 +1019,12 @@ def _directions_said_after(
     for c, clause_cues in p.cue_in.items():
         if any(p.clause_of(m.start) == c for m in p.mentions):
             continue
-        cue = next((q for q in clause_cues if q.kind in ("ego", "compass", "body")), None)
         before = [j for j, m in enumerate(p.mentions) if p.clause_of(m.start) < c]
+        if before and hints[before[-1]].relation is None and _UNDER_IT.search(p.clause_text(c)):
+            # "right up against a building, under the front of it": at it
+            hints[before[-1]] = replace(hints[before[-1]], relation="on-top", warning=None)
+            continue
+        cue = next((q for q in clause_cues if q.kind in ("ego", "compass", "body")), None)
         if cue is None or not before or re.search(r"\bone\b", p.clause_text(c), re.I):
             continue  # "two lamps, one to the north and one to the south": about neither
         j = before[-1]
