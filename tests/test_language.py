@@ -123,6 +123,11 @@ def read(text, heading=None):
             [("stop", None, "on-top"), ("vegetation", None, "on-top")],
         ),
         ("undr a big tree", [("vegetation", None, "on-top")]),
+        # on each side: two, and no one direction
+        (
+            "There's a pavement on each side, and a sign a few metres north.",
+            [("sidewalk", None, None)] * 2 + [("traffic sign", None, "south")],
+        ),
         ("Beside a pole, approximately 1 m to its south.", [("pole", None, "south")]),
         ("The grey facade of a building is to the south.", [("building", "gray", "north")]),
         ("traffic lite just n", [("traffic light", None, "south")]),

@@ -871,6 +871,9 @@ def _one_per_object(p: _Parse, hints: list[Hint], heading: str | None) -> list[H
             continue
         # ("There are tall buildings. A grey one is ...": the ones that follow name them)
         two = plural and h.class_name in _PLURAL_IS_TWO and h.relation is not None
+        if count and _BOTH_SIDES.match(sentence[m.end :]) and h.relation in OPPOSITE:
+            # "a pavement on each side": on two sides, so no one direction
+            h = replace(h, relation=None, warning=None)
         out += [h] * (count or (2 if two else 1))
     return out
 
