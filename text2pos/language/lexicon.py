@@ -58,6 +58,12 @@ CLASS_WORDS: dict[str, tuple[str, ...]] = {
         "stop light",
         "traffic lamp",
         "pedestrian light",
+        # the pole a signal stands on is the signal's ("a traffic signal pole")
+        "traffic signal pole",
+        "traffic signal post",
+        "traffic light pole",
+        "signal pole",
+        "signal post",
     ),
     "traffic sign": (
         "traffic sign",
@@ -69,8 +75,10 @@ CLASS_WORDS: dict[str, tuple[str, ...]] = {
         "speed limit sign",
         "direction sign",
         "warning sign",
+        "sign post",
+        "sign pole",
     ),
-    "garage": ("garage", "carport", "shed", "car port"),
+    "garage": ("garage", "carport", "shed", "car port", "garage block"),
     "stop": ("bus stop", "tram stop", "bus shelter", "shelter", "stop"),
     "smallpole": (
         "small pole",
