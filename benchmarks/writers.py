@@ -25,7 +25,8 @@ writer named that is not in the map.
     python benchmarks/writers.py stats --files benchmarks/data/writers/kitti360_dev_b*.jsonl \\
         --out benchmarks/results/writers_dev.json
     python benchmarks/writers.py model --files benchmarks/data/writers/kitti360_dev_b*.jsonl
-    python benchmarks/writers.py recolour --files benchmarks/data/writers/kitti360_*_b?.jsonl
+    python benchmarks/writers.py recolour --files $(ls benchmarks/data/writers/kitti360_*.jsonl \\
+        | grep -v answers)
 
 ``stats``: how the writers describe (objects named per description, how often a colour is
 said and for which classes, directions, distances, things not in the map, words) and the

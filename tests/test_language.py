@@ -806,7 +806,8 @@ def test_collected_batches_name_colours_as_the_shipped_model(monkeypatch):
     monkeypatch.syspath_prepend(str(root / "benchmarks"))
     from writers import perfect_colour
 
-    for f in sorted((root / "benchmarks/data/writers").glob("kitti360_*_b?.jsonl")):
+    batches = (root / "benchmarks/data/writers").glob("kitti360_*.jsonl")
+    for f in sorted(f for f in batches if not f.name.endswith(".answers.jsonl")):
         for line in f.read_text().splitlines():
             for h in json.loads(line)["hints"]:
                 assert h["color"] == perfect_colour(h["colour_words"]), (f.name, h["text"])
