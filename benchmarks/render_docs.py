@@ -274,10 +274,14 @@ def writers() -> list[str]:
     ]
 
 
-def writers_first_reading() -> list[str]:
-    """docs/language.md: the reader on the test batches b7 and b8 at their first reading."""
-    w = load("writers_test_b78_reading.json")
-    return [*reader_table(w), "", source(w)]
+def writers_first_reading(name: str) -> Callable[[], list[str]]:
+    """docs/language.md: the reader on two test batches at their first reading."""
+
+    def render() -> list[str]:
+        w = load(name)
+        return [*reader_table(w), "", source(w)]
+
+    return render
 
 
 def latency() -> list[str]:
@@ -752,7 +756,8 @@ TABLES: dict[str, Callable[[], list[str]]] = {
     "free-text": free_text,
     "handwritten": handwritten,
     "writers": writers,
-    "writers-first-reading": writers_first_reading,
+    "writers-first-reading": writers_first_reading("writers_test_b78_reading.json"),
+    "writers-first-reading-b910": writers_first_reading("writers_test_b910_reading.json"),
     "writers-test": writers_test,
     "writers-models": writers_models,
     "latency": latency,
