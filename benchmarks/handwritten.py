@@ -82,11 +82,14 @@ def pair_reading(item: dict, hints: list[Hint]) -> list[tuple[dict, Hint, tuple[
     return pairs
 
 
-def score_reading(item: dict, hints: list[Hint]) -> dict[str, int]:
+def score_reading(
+    item: dict, hints: list[Hint], pairs: list[tuple[dict, Hint, tuple[bool, ...]]] | None = None
+) -> dict[str, int]:
     """Class, colour, relation and all-three hits of a reading against the annotation
-    (``pair_reading``); ``hints``: the number of annotated hints."""
+    (``pairs``: ``pair_reading``'s, made here if not given); ``hints`` in the result: the
+    number of annotated hints."""
     right = {"class": 0, "color": 0, "relation": 0, "all": 0, "hints": len(item["hints"])}
-    for _, _, hits in pair_reading(item, hints):
+    for _, _, hits in pair_reading(item, hints) if pairs is None else pairs:
         for key, hit in zip(("class", "color", "relation"), hits):
             right[key] += hit
         right["all"] += all(hits)

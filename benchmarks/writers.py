@@ -298,7 +298,7 @@ def collect(sheet_dir: Path, answers: Path, out: Path) -> Path:
         )
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    write_text(out, "".join(json.dumps(item) + "\n" for item in lines))
+    write_batch(out, lines)
     if unknown_colours:
         print(f"colour words the reader cannot name (kept as no colour): {unknown_colours}")
     print(f"{len(lines)} descriptions, {sum(len(i['hints']) for i in lines)} hints -> {out}")
@@ -364,10 +364,11 @@ def reading(items: list[dict]) -> dict:
             refused += 1
             right["hints"] += len(item["hints"])
             continue
-        for key, value in score_reading(item, hints).items():
+        pairs = pair_reading(item, hints)
+        for key, value in score_reading(item, hints, pairs).items():
             right[key] += value
         seen = {o["object"]: o for o in item.get("perceived", [])}
-        for truth, read, _ in pair_reading(item, hints):
+        for truth, read, _ in pairs:
             if truth["relation"] is None and read.relation in OPPOSITE:
                 inferred += 1
                 lies = OPPOSITE[read.relation]  # where the object is from the speaker
@@ -430,6 +431,11 @@ def stats(files: list[Path], out: Path) -> dict:
     return results
 
 
+def write_batch(path: Path, items: list[dict]) -> None:
+    """A collected batch: one annotated description per JSON line (``handwritten.load``)."""
+    write_text(path, "".join(json.dumps(item) + "\n" for item in items))
+
+
 def perfect_colour(colour_words: str | None) -> str | None:
     """The colour name a perfect reader takes from a mention's colour words: the words
     named as the reader names them (``people.color_name``), None for none or for words
@@ -451,7 +457,7 @@ def recolour(files: list[Path]) -> list[Path]:
                 changed += colour != h["color"]
                 h["color"] = colour
         if changed:
-            write_text(Path(f), "".join(json.dumps(item) + "\n" for item in items))
+            write_batch(Path(f), items)
         print(f"{f}: {changed} colour names changed")
     return files
 

@@ -123,7 +123,8 @@ _COLOR_AFTER = re.compile(
     r"(?=\s*(?:[,.;:!?)]|$|(?:and|is|maybe|about|just|to|on|in|at|off|right|only|with)\b))",
     re.IGNORECASE,
 )
-_DIR = r"((?:north|south|east|west)(?:ern)?(?:[\s-]?(?:north|south|east|west)(?:ern)?)?)"
+_DIR_WORD = r"(?:north|south|east|west)(?:ern)?(?:[\s-]?(?:north|south|east|west)(?:ern)?)?"
+_DIR = rf"({_DIR_WORD})"
 _SELF = (
     r"(?:me|us|the\s+pose|(?:my|our|the)\s+(?:position|location|spot|place)|here"
     r"|where\s+(?:i|we)(?:\s*'\s*m|\s*'\s*re|\s+am|\s+are)?(?:\s+(?:standing|stand|stood|am))?)"
@@ -165,8 +166,7 @@ _CUES: list[tuple[str, re.Pattern]] = [
         ("on-top", r"\b(?:(?:in|at)\s+the\s+)?(?:middle|centre|center)\s+of\b"),
         (
             "on-top",
-            r"\b(?:at|on|in)\s+(?:the\s+|its\s+)?(?:very\s+)?(?:(?:north|south|east|west)(?:ern)?"
-            r"(?:[\s-]?(?:north|south|east|west)(?:ern)?)?\s+)?"
+            rf"\b(?:at|on|in)\s+(?:the\s+|its\s+)?(?:very\s+)?(?:{_DIR_WORD}\s+)?"
             r"(?:edge|entrance|end|corner|kerb|curb|door)\s+(?:of|to)\b"
             r"|\b(?:at|on)\s+the\s+(?:side|front)\s+of\b|^\s*(?:edge|corner)\s+of\b|\bcrossing\b",
         ),
@@ -732,18 +732,16 @@ def _read_sentence(
         and not p.cues
         and not p.distances
         and _NAMING_ONLY.fullmatch(sentence[: p.mentions[0].start] + sentence[p.mentions[0].end :])
-    ):
-        # A sentence that only names a thing ("Dark green road.") says where one is.
-        hints[0] = replace(hints[0], relation="on-top", warning=None)
-    if (
+    ) or (
         hints
         and hints[0].relation is None
         and kinds[0] in (None, "none")
         and _NAMING_ONLY.fullmatch(sentence[: p.mentions[0].start])
         and _NOTE_AFTER.match(sentence[p.mentions[0].end :])
     ):
-        # A note that starts with a bare place ("Car park, under a tree.", "Pavement by the
-        # hedge.") says where one is.
+        # A sentence that only names a thing ("Dark green road.") or a note that starts
+        # with a bare place ("Car park, under a tree.", "Pavement by the hedge.") says where
+        # one is.
         hints[0] = replace(hints[0], relation="on-top", warning=None)
     of_before = _said_of_before(p, hints, heading)
     hints = _one_per_object(p, hints, heading)
@@ -795,17 +793,18 @@ _PART_OF = re.compile(
 _ONE = re.compile(r"(?:(?:the|a)\s+)?(?:[a-z-]+\s+)?one(?:'s)?", re.IGNORECASE)
 
 
-def _count(p: _Parse, m: _Mention) -> int | None:
-    """How many objects a mention names when it says: "two lamps", "a couple of trees",
-    "both bins", "the pavement on both sides"; None when it does not say."""
+def _count(p: _Parse, m: _Mention) -> tuple[int | None, bool]:
+    """How many objects a mention names when it says ("two lamps", "a couple of trees",
+    "both bins", "the pavement on both sides"; None when it does not say), and whether it
+    says so by putting them on both sides."""
     found = _COUNT_BEFORE.search(p.sentence[: m.start])
     if found:
         word = found.group(1).lower().split()
         word = next(w for w in word if w not in ("a", "of", "the"))
-        return int(word) if word.isdigit() else _COUNTS[word]
+        return (int(word) if word.isdigit() else _COUNTS[word]), False
     if _BOTH_SIDES.match(p.sentence[m.end :]):
-        return 2
-    return None
+        return 2, True
+    return None, False
 
 
 def _one_per_object(p: _Parse, hints: list[Hint], heading: str | None) -> list[Hint]:
@@ -820,7 +819,7 @@ def _one_per_object(p: _Parse, hints: list[Hint], heading: str | None) -> list[H
     for i, (m, h) in enumerate(zip(mentions, hints)):
         if i in absorbed:
             continue
-        count = _count(p, m)
+        count, on_sides = _count(p, m)
         plural = m.name.lower() not in _SINGULAR
         if not plural and count is None:
             out.append(h)
@@ -871,7 +870,7 @@ def _one_per_object(p: _Parse, hints: list[Hint], heading: str | None) -> list[H
             continue
         # ("There are tall buildings. A grey one is ...": the ones that follow name them)
         two = plural and h.class_name in _PLURAL_IS_TWO and h.relation is not None
-        if count and _BOTH_SIDES.match(sentence[m.end :]) and h.relation in OPPOSITE:
+        if on_sides and h.relation in OPPOSITE:
             # "a pavement on each side": on two sides, so no one direction
             h = replace(h, relation=None, warning=None)
         out += [h] * (count or (2 if two else 1))
